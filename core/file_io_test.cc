@@ -1,0 +1,99 @@
+#include "core/file_io.h"
+
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+#include "tests/test_util.h"
+
+namespace fs = std::filesystem;
+
+namespace mvs2 {
+namespace {
+
+size_t CountEntries(const std::string& dir) {
+  return static_cast<size_t>(std::distance(fs::directory_iterator(dir), fs::directory_iterator()));
+}
+
+TEST(AtomicWrite, WritesAndReplaces) {
+  test::TempDir dir;
+  const std::string path = dir / "depth.bin";
+  WriteTextFileAtomic(path, "first");
+  EXPECT_EQ(ReadFile(path), "first");
+  WriteFileAtomic(path, [](std::ostream& out) { out << "second, longer"; });
+  EXPECT_EQ(ReadFile(path), "second, longer");
+  EXPECT_EQ(CountEntries(dir.path()), 1u);
+}
+
+TEST(AtomicWrite, ThrowingWriterLeavesNoPartialFile) {
+  test::TempDir dir;
+  const std::string path = dir / "fused.ply";
+  EXPECT_THROW(WriteFileAtomic(path,
+                               [](std::ostream& out) {
+                                 out << std::string(1 << 20, 'x');  // half-written data
+                                 throw Error("interrupted");
+                               }),
+               Error);
+  EXPECT_FALSE(fs::exists(path));
+  EXPECT_EQ(CountEntries(dir.path()), 0u) << "the temporary file was left behind";
+}
+
+TEST(AtomicWrite, ThrowingWriterKeepsTheOldFile) {
+  test::TempDir dir;
+  const std::string path = dir / "patch-match.cfg";
+  WriteTextFileAtomic(path, "old");
+  EXPECT_THROW(WriteFileAtomic(path,
+                               [](std::ostream& out) {
+                                 out << "new but incomplete";
+                                 throw std::runtime_error("killed");
+                               }),
+               std::runtime_error);
+  EXPECT_EQ(ReadFile(path), "old");
+  EXPECT_EQ(CountEntries(dir.path()), 1u);
+}
+
+TEST(AtomicWrite, PathWriterKeepsExtensionAndCleansUp) {
+  test::TempDir dir;
+  const std::string path = dir / "thumb.png";
+  std::string seen;
+  WriteFileAtomicPath(path, [&](const std::string& tmp) {
+    seen = tmp;
+    std::ofstream(tmp) << "png";
+  });
+  EXPECT_EQ(fs::path(seen).extension(), ".png");
+  EXPECT_EQ(fs::path(seen).parent_path(), fs::path(dir.path()));
+  EXPECT_EQ(ReadFile(path), "png");
+  EXPECT_THROW(WriteFileAtomicPath(dir / "never.png", [](const std::string&) {}), Error);
+  EXPECT_THROW(WriteFileAtomicPath(dir / "half.png",
+                                   [](const std::string& tmp) {
+                                     std::ofstream(tmp) << "half";
+                                     throw Error("failed");
+                                   }),
+               Error);
+  EXPECT_EQ(CountEntries(dir.path()), 1u);
+}
+
+TEST(AtomicWrite, ErrorsNameThePath) {
+  test::TempDir dir;
+  const std::string path = dir / "missing_folder/file.bin";
+  try {
+    WriteTextFileAtomic(path, "x");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(ReadFile(dir / "nope.txt"), Error);
+}
+
+TEST(Files, CreateDirectories) {
+  test::TempDir dir;
+  CreateDirectories(dir / "a/b/c");
+  EXPECT_TRUE(fs::is_directory(dir / "a/b/c"));
+  WriteTextFileAtomic(dir / "file", "x");
+  EXPECT_THROW(CreateDirectories(dir / "file/sub"), Error);
+}
+
+}  // namespace
+}  // namespace mvs2

@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Installs the Debian 12 packages MVS2 needs to build, test and run. Idempotent: when everything is present
+# it only checks (no apt-get update, no output). Run as root or with sudo available.
+set -euo pipefail
+
+PACKAGES=(
+  # toolchain
+  cmake g++ make ccache pkg-config
+  # core: geometry
+  libeigen3-dev
+  # tests
+  libgtest-dev libgmock-dev
+  # colmap_plugin: the colmap binary for SfM, undistortion and meshing; OpenCV for images; Ceres for the
+  # similarity alignment of SfM models; Boost for command lines
+  colmap libopencv-dev libceres-dev libboost-program-options-dev
+  # evaluation and fusion: k-d trees, outlier removal, voxel grids
+  libpcl-dev
+)
+
+missing=()
+for pkg in "${PACKAGES[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$pkg")
+  fi
+done
+[ ${#missing[@]} -eq 0 ] && exit 0
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then
+  command -v sudo >/dev/null || { echo "install_deps: need root or sudo to install: ${missing[*]}" >&2; exit 1; }
+  SUDO="sudo"
+fi
+echo "install_deps: installing ${missing[*]}"
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+echo "install_deps: done"

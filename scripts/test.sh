@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Installs dependencies, configures and builds (incrementally when build/ exists; through ccache when present),
+# then runs every test. Usage: scripts/test.sh [extra ctest arguments]
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+build="${MVS2_BUILD_DIR:-$root/build}"
+jobs="$(nproc)"
+
+"$root/scripts/install_deps.sh"
+
+if [ ! -f "$build/CMakeCache.txt" ]; then
+  cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release >/dev/null
+fi
+cmake --build "$build" -j "$jobs"
+ctest --test-dir "$build" --output-on-failure -j "$jobs" "$@"
