@@ -57,3 +57,4 @@ if(MVS2_BUILD_TESTS)
 endif()
 
 add_subdirectory(core)
+add_subdirectory(fusion)

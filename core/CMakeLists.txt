@@ -1,6 +1,7 @@
 mvs2_library(mvs2_core
   SOURCES
     camera.cc
+    depth_geometry.cc
     error.cc
     file_io.cc
     pose.cc
@@ -14,6 +15,7 @@ if(MVS2_BUILD_TESTS)
   mvs2_test(core_test
     SOURCES
       camera_test.cc
+      depth_geometry_test.cc
       error_test.cc
       file_io_test.cc
       map_test.cc

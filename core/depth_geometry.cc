@@ -1,0 +1,57 @@
+#include "core/depth_geometry.h"
+
+#include <cmath>
+
+namespace mvs2 {
+
+Camera CameraForMap(const Camera& camera, int map_width, int map_height) {
+  if (camera.width() == map_width && camera.height() == map_height) return camera;
+  return camera.scaled(map_width, map_height);
+}
+
+Eigen::Vector3d BackProjectPixel(const Camera& camera, const DepthMap& depth, int row, int col) {
+  return camera.unproject(Eigen::Vector2d(col + 0.5, row + 0.5), depth.at(row, col));
+}
+
+namespace {
+
+// The usable neighbour of (row, col) in direction (dr, dc): valid and without a depth jump.
+bool UsableNeighbour(const DepthMap& depth, int row, int col, int dr, int dc, double max_jump) {
+  const int r = row + dr, c = col + dc;
+  if (!depth.InBounds(r, c) || !depth.IsValid(r, c)) return false;
+  const double d0 = depth.at(row, col), d1 = depth.at(r, c);
+  return std::abs(d1 - d0) <= max_jump * d0;
+}
+
+}  // namespace
+
+NormalMap NormalsFromDepth(const DepthMap& depth, const Camera& camera_in, double max_relative_jump) {
+  const Camera camera = CameraForMap(camera_in, depth.width(), depth.height());
+  NormalMap normals(depth.width(), depth.height());
+  for (int row = 0; row < depth.height(); ++row) {
+    for (int col = 0; col < depth.width(); ++col) {
+      if (!depth.IsValid(row, col)) continue;
+      const Eigen::Vector3d center = BackProjectPixel(camera, depth, row, col);
+      auto tangent = [&](int dr, int dc, Eigen::Vector3d* out) {
+        const bool fwd = UsableNeighbour(depth, row, col, dr, dc, max_relative_jump);
+        const bool bwd = UsableNeighbour(depth, row, col, -dr, -dc, max_relative_jump);
+        if (!fwd && !bwd) return false;
+        const Eigen::Vector3d a = fwd ? BackProjectPixel(camera, depth, row + dr, col + dc) : center;
+        const Eigen::Vector3d b = bwd ? BackProjectPixel(camera, depth, row - dr, col - dc) : center;
+        *out = a - b;
+        return true;
+      };
+      Eigen::Vector3d tx, ty;
+      if (!tangent(0, 1, &tx) || !tangent(1, 0, &ty)) continue;
+      Eigen::Vector3d n = tx.cross(ty);
+      const double norm = n.norm();
+      if (!(norm > 0)) continue;
+      n /= norm;
+      if (n.dot(center) > 0) n = -n;  // face the camera (the camera centre is the origin)
+      normals.set_normal(row, col, n.cast<float>());
+    }
+  }
+  return normals;
+}
+
+}  // namespace mvs2

@@ -1,0 +1,52 @@
+#include "core/depth_geometry.h"
+
+#include <gtest/gtest.h>
+
+namespace mvs2 {
+namespace {
+
+// Exact depth of the plane n . X = d (camera frame) seen by a pinhole camera.
+DepthMap PlaneDepth(const Camera& cam, const Eigen::Vector3d& n, double d) {
+  DepthMap depth(cam.width(), cam.height());
+  for (int r = 0; r < cam.height(); ++r)
+    for (int c = 0; c < cam.width(); ++c) {
+      const Eigen::Vector3d ray = cam.ray({c + 0.5, r + 0.5});
+      depth.at(r, c) = static_cast<float>(d / n.dot(ray));
+    }
+  return depth;
+}
+
+TEST(NormalsFromDepth, TiltedPlaneGivesItsNormalFacingTheCamera) {
+  const Camera cam = Camera::Pinhole(40, 30, 35, 35, 20, 15);
+  const Eigen::Vector3d n = Eigen::Vector3d(0.3, -0.2, 1.0).normalized();
+  const NormalMap normals = NormalsFromDepth(PlaneDepth(cam, n, 2.0), cam);
+  for (int r = 0; r < 30; r += 3)
+    for (int c = 0; c < 40; c += 3) {
+      // The plane's normal that faces the camera (at the origin) is -n.
+      EXPECT_LT((normals.normal(r, c).cast<double>() + n).norm(), 1e-4) << r << "," << c;
+    }
+}
+
+TEST(NormalsFromDepth, InvalidPixelsAndDiscontinuitiesGetNoNormal) {
+  const Camera cam = Camera::Pinhole(20, 20, 20, 20, 10, 10);
+  DepthMap depth(20, 20, 2.0f);
+  depth.at(5, 5) = 0;
+  for (int r = 0; r < 20; ++r) depth.at(r, 15) = 4.0f;  // an isolated far column: no usable x neighbours
+  const NormalMap normals = NormalsFromDepth(depth, cam);
+  EXPECT_FALSE(normals.IsValid(5, 5));
+  EXPECT_FALSE(normals.IsValid(3, 15));
+  EXPECT_TRUE(normals.IsValid(5, 6));  // one-sided difference next to the hole
+  EXPECT_TRUE(normals.IsValid(3, 14));  // one-sided next to the jump
+}
+
+TEST(CameraForMap, ScalesToTheMapSize) {
+  const Camera cam = Camera::Pinhole(640, 480, 500, 500, 320, 240);
+  EXPECT_EQ(CameraForMap(cam, 640, 480), cam);
+  const Camera small = CameraForMap(cam, 160, 120);
+  EXPECT_DOUBLE_EQ(small.fx(), 125);
+  DepthMap depth(160, 120, 3.0f);
+  EXPECT_TRUE(BackProjectPixel(small, depth, 60, 80).isApprox(Eigen::Vector3d(0.5 * 3 / 125, 0.5 * 3 / 125, 3)));
+}
+
+}  // namespace
+}  // namespace mvs2

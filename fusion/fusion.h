@@ -1,0 +1,82 @@
+// Depth-map fusion in the style of gipuma/fusibile: every valid pixel of every view is back-projected and
+// checked against its neighbour views (relative depth, reprojection error, normal angle); a point is kept when
+// enough views agree, as the mean of the agreeing 3D points, and the pixels it used are not fused again.
+//
+// Sees depth maps, cameras and images; never COLMAP files (pipelines/ loads those) and never torch.
+#pragma once
+
+#include <cstddef>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "core/image.h"
+#include "core/map.h"
+#include "core/point_cloud.h"
+#include "core/view.h"
+
+namespace mvs2 {
+namespace fusion {
+
+struct FusionOptions {
+  // Minimum number of views that agree on a point, the reference view included. COLMAP's flag of the same
+  // name counts the pixels of a cluster (default 5); gipuma's DTU setting of three agreeing views suits the
+  // small neighbourhoods of MVS networks, hence the lower default.
+  int min_num_pixels = 3;
+  // Largest distance, in pixels of the reference view, between a pixel and the reprojection of the neighbour's
+  // point (COLMAP's default).
+  double max_reproj_error = 2.0;
+  // Largest relative difference between the depth a point has in a neighbour and that neighbour's depth map
+  // (COLMAP's default).
+  double max_depth_error = 0.01;
+  // Largest angle in degrees between the normals of two agreeing pixels (COLMAP's default). Applied only
+  // where both views have a normal.
+  double max_normal_error = 10.0;
+  // Pixels whose confidence map value is below this are not fused (0 disables; needs confidence maps).
+  float min_confidence = 0.0f;
+  // Points outside this box are dropped (an empty box, the default, keeps everything).
+  Eigen::AlignedBox3d bounding_box;
+  // Views whose maps are kept in memory at once; 0 = the largest neighbourhood plus one. Maps are loaded per
+  // neighbourhood, so memory does not grow with the number of views.
+  int cache_size = 0;
+  // Rows of the reference view checked together (bounds the memory of candidate points).
+  int rows_per_block = 64;
+  // -1 = all cores.
+  int num_threads = -1;
+
+  void Check() const;
+};
+
+// What the loader provides for one view. The depth map is required; the rest may be empty. Maps may be smaller
+// than the camera's image (the camera is scaled to the depth map), the colour image may have either size.
+struct ViewMaps {
+  DepthMap depth;
+  NormalMap normals;    // camera frame, facing the camera; empty: the normal test is skipped for this view
+  RgbImage image;       // colours of the points; empty: black
+  DepthMap confidence;  // used with min_confidence
+  Mask mask;            // zero = never fused (user masks, occlusion masks); empty: everything allowed
+};
+
+// Loads the maps of view `index` (an index into the ViewSet). Called from one thread at a time.
+using MapLoader = std::function<ViewMaps(int index)>;
+
+struct FusionStats {
+  size_t num_points = 0;
+  size_t num_views = 0;            // reference views processed
+  size_t num_valid_pixels = 0;     // pixels with a usable depth over all views
+  size_t num_fused_pixels = 0;     // pixels that went into a point (reference and neighbours)
+  size_t num_map_loads = 0;        // loader calls (>= num_views; more when the cache evicts)
+  size_t max_cached_views = 0;
+  double seconds = 0.0;
+};
+
+// Fuses the views in order; each view is checked against `views[i].neighbors` (an empty list means every
+// other view). Points carry the mean position, the normalised mean normal (world frame), the mean colour and
+// the sorted indices of the agreeing views. Deterministic: the result does not depend on num_threads.
+std::vector<FusedPoint> FuseDepthMaps(const ViewSet& views, const MapLoader& loader, const FusionOptions& options,
+                                      FusionStats* stats = nullptr);
+
+}  // namespace fusion
+}  // namespace mvs2
