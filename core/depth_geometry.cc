@@ -10,7 +10,7 @@ Camera CameraForMap(const Camera& camera, int map_width, int map_height) {
 }
 
 Eigen::Vector3d BackProjectPixel(const Camera& camera, const DepthMap& depth, int row, int col) {
-  return camera.unproject(Eigen::Vector2d(col + 0.5, row + 0.5), depth.at(row, col));
+  return camera.unproject(MapPixelToImagePoint(row, col), depth.at(row, col));
 }
 
 namespace {

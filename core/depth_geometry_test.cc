@@ -10,7 +10,7 @@ DepthMap PlaneDepth(const Camera& cam, const Eigen::Vector3d& n, double d) {
   DepthMap depth(cam.width(), cam.height());
   for (int r = 0; r < cam.height(); ++r)
     for (int c = 0; c < cam.width(); ++c) {
-      const Eigen::Vector3d ray = cam.ray({c + 0.5, r + 0.5});
+      const Eigen::Vector3d ray = cam.ray(MapPixelToImagePoint(r, c));
       depth.at(r, c) = static_cast<float>(d / n.dot(ray));
     }
   return depth;
@@ -39,13 +39,23 @@ TEST(NormalsFromDepth, InvalidPixelsAndDiscontinuitiesGetNoNormal) {
   EXPECT_TRUE(normals.IsValid(3, 14));  // one-sided next to the jump
 }
 
+TEST(MapPixels, FollowColmapsDenseConvention) {
+  EXPECT_EQ(MapPixelToImagePoint(3, 7), Eigen::Vector2d(7, 3));
+  EXPECT_EQ(ImagePointToMapPixel({7.0, 3.0}), Eigen::Vector2i(7, 3));
+  EXPECT_EQ(ImagePointToMapPixel({7.49, 2.51}), Eigen::Vector2i(7, 3));
+  EXPECT_EQ(ImagePointToMapPixel({-0.6, 0.2}), Eigen::Vector2i(-1, 0));
+  for (int r = 0; r < 5; ++r)
+    for (int c = 0; c < 5; ++c) EXPECT_EQ(ImagePointToMapPixel(MapPixelToImagePoint(r, c)), Eigen::Vector2i(c, r));
+}
+
 TEST(CameraForMap, ScalesToTheMapSize) {
   const Camera cam = Camera::Pinhole(640, 480, 500, 500, 320, 240);
   EXPECT_EQ(CameraForMap(cam, 640, 480), cam);
   const Camera small = CameraForMap(cam, 160, 120);
   EXPECT_DOUBLE_EQ(small.fx(), 125);
   DepthMap depth(160, 120, 3.0f);
-  EXPECT_TRUE(BackProjectPixel(small, depth, 60, 80).isApprox(Eigen::Vector3d(0.5 * 3 / 125, 0.5 * 3 / 125, 3)));
+  // Map pixel (60, 80) samples the image point (80, 60) of the map-sized camera: its principal point.
+  EXPECT_TRUE(BackProjectPixel(small, depth, 60, 80).isApprox(Eigen::Vector3d(0, 0, 3)));
 }
 
 }  // namespace

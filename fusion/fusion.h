@@ -59,7 +59,8 @@ struct ViewMaps {
   Mask mask;            // zero = never fused (user masks, occlusion masks); empty: everything allowed
 };
 
-// Loads the maps of view `index` (an index into the ViewSet). Called from one thread at a time.
+// Loads the maps of view `index` (an index into the ViewSet). May be called from several threads at once,
+// for different views.
 using MapLoader = std::function<ViewMaps(int index)>;
 
 struct FusionStats {
@@ -70,6 +71,10 @@ struct FusionStats {
   size_t num_map_loads = 0;        // loader calls (>= num_views; more when the cache evicts)
   size_t max_cached_views = 0;
   double seconds = 0.0;
+  // Where the time went: loading maps (loader and preparation), the parallel checks, the serial commits.
+  double load_seconds = 0.0;
+  double check_seconds = 0.0;
+  double commit_seconds = 0.0;
 };
 
 // Fuses the views in order; each view is checked against `views[i].neighbors` (an empty list means every

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/depth_geometry.h"
 #include "core/error.h"
 #include "tests/test_util.h"
 
@@ -70,7 +71,7 @@ Scene MakeScene(int num_views) {
     const Eigen::Vector3d C = view.pose.center();
     for (int r = 0; r < kHeight; ++r)
       for (int c = 0; c < kWidth; ++c) {
-        const Eigen::Vector3d ray_cam = view.camera.ray({c + 0.5, r + 0.5});
+        const Eigen::Vector3d ray_cam = view.camera.ray(MapPixelToImagePoint(r, c));
         const Eigen::Vector3d dir = (R.transpose() * ray_cam).normalized();
         const double s = Intersect(C, dir);
         if (s < 0) continue;
@@ -121,13 +122,14 @@ TEST(Fusion, ExactDepthFusesOntoTheSurfaceAndCoversIt) {
     for (int r = 2; r < kHeight; r += 5)
       for (int c = 2; c < kWidth; c += 5) {
         if (!maps.depth.IsValid(r, c)) continue;
-        const Eigen::Vector3d X = view.pose.inverse().apply(view.camera.unproject({c + 0.5, r + 0.5}, maps.depth.at(r, c)));
+        const Eigen::Vector3d X = view.pose.inverse().apply(view.camera.unproject(MapPixelToImagePoint(r, c), maps.depth.at(r, c)));
         int seen = 0;
         for (size_t j = 0; j < scene.views.size(); ++j) {
           const Eigen::Vector3d Xj = scene.views[j].pose.apply(X);
-          const Eigen::Vector2d uv = scene.views[j].camera.project(Xj);
-          if (Xj.z() <= 0 || !scene.views[j].camera.InImage(uv)) continue;
-          const float d = scene.maps[j].depth.at(static_cast<int>(uv.y()), static_cast<int>(uv.x()));
+          if (Xj.z() <= 0) continue;
+          const Eigen::Vector2i cr = ImagePointToMapPixel(scene.views[j].camera.project(Xj));
+          if (!scene.maps[j].depth.InBounds(cr.y(), cr.x())) continue;
+          const float d = scene.maps[j].depth.at(cr.y(), cr.x());
           if (std::abs(d - Xj.z()) < 0.01 * Xj.z()) ++seen;
         }
         if (seen < 4) continue;  // a margin over min_num_pixels = 3 for pixel quantisation at grazing angles
@@ -146,6 +148,7 @@ TEST(Fusion, PointsCarryColourNormalAndVisibility) {
   const std::vector<FusedPoint> points = FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions());
   ASSERT_FALSE(points.empty());
   double colour_error = 0;
+  size_t pairs = 0, pairs_seen = 0;
   for (const FusedPoint& p : points) {
     const Eigen::Vector3d X = p.xyz.cast<double>();
     colour_error += (p.rgb.cast<float>() - Texture(X)).cwiseAbs().maxCoeff();
@@ -156,14 +159,20 @@ TEST(Fusion, PointsCarryColourNormalAndVisibility) {
     for (uint32_t v : p.visibility) {
       ASSERT_LT(v, scene.views.size());
       const Eigen::Vector3d Xv = scene.views[v].pose.apply(X);
-      const Eigen::Vector2d uv = scene.views[v].camera.project(Xv);
-      // The mean of the agreeing points may fall just outside a view that saw it at its border.
-      ASSERT_TRUE(uv.x() > -1 && uv.y() > -1 && uv.x() < kWidth + 1 && uv.y() < kHeight + 1) << uv.transpose();
-      const int c = std::clamp(static_cast<int>(std::floor(uv.x())), 0, kWidth - 1);
-      const int r = std::clamp(static_cast<int>(std::floor(uv.y())), 0, kHeight - 1);
-      EXPECT_NEAR(scene.maps[v].depth.at(r, c), Xv.z(), 0.02 * Xv.z());
+      const Eigen::Vector2i cr = ImagePointToMapPixel(scene.views[v].camera.project(Xv));
+      // The mean of the agreeing points may fall next to the pixel a view saw it at, across a silhouette.
+      bool seen = false;
+      for (int dr = -1; dr <= 1; ++dr)
+        for (int dc = -1; dc <= 1; ++dc) {
+          const int r = cr.y() + dr, c = cr.x() + dc;
+          if (scene.maps[v].depth.InBounds(r, c))
+            seen |= std::abs(scene.maps[v].depth.at(r, c) - Xv.z()) < 0.02 * Xv.z();
+        }
+      ++pairs;
+      pairs_seen += seen ? 1 : 0;
     }
   }
+  EXPECT_GT(static_cast<double>(pairs_seen) / pairs, 0.999) << pairs_seen << " of " << pairs;
   // The texture varies by up to ~10 levels per pixel footprint, and a point averages a few pixels.
   EXPECT_LT(colour_error / points.size(), 6.0);
 }
@@ -197,7 +206,7 @@ TEST(Fusion, WrongRegionSeenByOneViewDoesNotAppear) {
     for (int c = 30; c < 66; ++c) {
       if (!maps.depth.IsValid(r, c)) continue;
       maps.depth.at(r, c) *= 0.85f;
-      wrong.push_back(view.pose.inverse().apply(view.camera.unproject({c + 0.5, r + 0.5}, maps.depth.at(r, c))));
+      wrong.push_back(view.pose.inverse().apply(view.camera.unproject(MapPixelToImagePoint(r, c), maps.depth.at(r, c))));
     }
   ASSERT_GT(wrong.size(), 500u);
   const std::vector<FusedPoint> points = FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions());

@@ -87,7 +87,7 @@ std::vector<FusedPoint> VoxelDownsample(const std::vector<FusedPoint>& points, d
   };
   std::vector<Accumulator> voxels(centroids.size());
   for (const FusedPoint& p : points) {
-    const int index = grid.getCentroidIndexAt(grid.getGridCoordinates(p.xyz.x(), p.xyz.y(), p.xyz.z()));
+    const int index = grid.getCentroidIndex(pcl::PointXYZ(p.xyz.x(), p.xyz.y(), p.xyz.z()));
     MVS2_CHECK(index >= 0 && index < static_cast<int>(voxels.size()), "voxel grid lost a point at "
                                                                           << p.xyz.transpose());
     Accumulator& acc = voxels[index];
