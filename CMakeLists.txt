@@ -1,4 +1,4 @@
-cmake_minimum_required(VERSION 3.18)
+cmake_minimum_required(VERSION 3.22)  # ENVIRONMENT_MODIFICATION in tests
 # C is enabled because PCL's configuration probes C; see DEVELOPERS notes.
 project(mvs2 VERSION 0.1.0 LANGUAGES C CXX)
 
@@ -51,10 +51,15 @@ if(MVS2_BUILD_TESTS)
     gtest_discover_tests(${name}
       WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
       DISCOVERY_TIMEOUT 60
-      PROPERTIES ENVIRONMENT "MVS2_SOURCE_DIR=${PROJECT_SOURCE_DIR};MVS2_BUILD_DIR=${PROJECT_BINARY_DIR}")
+      PROPERTIES ENVIRONMENT "MVS2_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+                 ENVIRONMENT_MODIFICATION "MVS2_BUILD_DIR=set:${PROJECT_BINARY_DIR}")
   endfunction()
   add_subdirectory(tests)
 endif()
 
 add_subdirectory(core)
+add_subdirectory(colmap_plugin)
 add_subdirectory(fusion)
+add_subdirectory(network)
+add_subdirectory(bench)
+add_subdirectory(pipelines)

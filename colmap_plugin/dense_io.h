@@ -7,10 +7,14 @@
 
 #include <Eigen/Core>
 
+#include "core/image.h"
 #include "core/map.h"
+#include "core/point_cloud.h"
 
 namespace mvs2 {
 namespace colmap {
+
+// Map pixels follow COLMAP's dense convention: see core/depth_geometry.h (kMapPixelOffset).
 
 // Map files: ASCII "W&H&C&" then W*H*C little-endian float32, planar. Reading checks the header, the channel
 // count and the file size, and throws naming the file and the problem.
@@ -34,18 +38,32 @@ void WritePatchMatchConfig(const std::string& path, const std::vector<PatchMatch
 std::vector<std::string> ReadFusionConfig(const std::string& path);
 void WriteFusionConfig(const std::string& path, const std::vector<std::string>& image_names);
 
-struct FusedPoint {
-  Eigen::Vector3f xyz = Eigen::Vector3f::Zero();
-  Eigen::Vector3f normal = Eigen::Vector3f::Zero();
-  Eigen::Matrix<uint8_t, 3, 1> rgb = Eigen::Matrix<uint8_t, 3, 1>::Zero();
-  std::vector<uint32_t> visibility;  // indices into the sparse model's image list (file order)
-};
+// Fields: xyz, normal, rgb and visibility, the indices into the sparse model's image list (file order).
+using FusedPoint = ::mvs2::FusedPoint;
 
 // fused.ply exactly as colmap stereo_fusion writes it (binary_little_endian 1.0; float x y z nx ny nz, uchar
 // red green blue) and, beside it, PATH.vis (u64 count, then per point u32 n and n u32 image indices).
 void WriteFusedPly(const std::string& path, const std::vector<FusedPoint>& points);
 // Reads fused.ply and, when present, PATH.vis (visibility left empty otherwise).
 std::vector<FusedPoint> ReadFusedPly(const std::string& path);
+
+// Where COLMAP keeps an image's maps in a dense workspace:
+// WORKSPACE/stereo/{depth_maps,normal_maps}/NAME.{geometric,photometric}.bin. `type` is "geometric" or
+// "photometric" (anything else throws).
+enum class MapKind { kDepth, kNormal };
+std::string MapPath(const std::string& workspace, const std::string& image_name, MapKind kind,
+                    const std::string& type = "geometric");
+
+// Image files under `images_dir` (recursively; png, jpg, jpeg, tif, tiff, bmp, ppm, pgm, any case), as names
+// relative to it with '/' separators, sorted. Hidden files are left out.
+std::vector<std::string> ListImages(const std::string& images_dir);
+
+// Reads any image OpenCV decodes as RGB (grey images come back as three equal channels); throws naming the file.
+RgbImage ReadImage(const std::string& path);
+// Writes an image in the format of the path's extension (atomically).
+void WriteImage(const std::string& path, const RgbImage& image);
+// A mask as stereo_fusion reads it (MASK_PATH/NAME.png, zero = excluded): any image, converted to grey.
+Mask ReadMask(const std::string& path);
 
 }  // namespace colmap
 }  // namespace mvs2

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include <boost/program_options.hpp>
+
 namespace mvs2 {
 namespace cli {
 
@@ -22,6 +24,11 @@ struct Command {
 
 // All registered commands, sorted by name.
 std::vector<Command>& Commands();
+
+// Adds --help to `options`, parses argv into `vm` and checks required options. Returns false, after printing
+// `usage` and the options, when --help was given: the command then returns 0.
+bool ParseCommandLine(int argc, char** argv, const std::string& usage,
+                      boost::program_options::options_description& options, boost::program_options::variables_map& vm);
 
 struct CommandRegistrar {
   CommandRegistrar(const std::string& name, const std::string& summary, CommandFn run);

@@ -1,0 +1,277 @@
+#include "colmap_plugin/colmap_runner.h"
+
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <chrono>
+#include <cstdlib>
+#include <cstring>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <sstream>
+
+#include "colmap_plugin/dense_io.h"
+#include "colmap_plugin/sparse_model.h"
+#include "core/camera.h"
+#include "core/error.h"
+#include "core/file_io.h"
+
+extern char** environ;
+
+namespace fs = std::filesystem;
+
+namespace mvs2 {
+namespace colmap {
+
+namespace {
+
+constexpr const char* kInstallAdvice =
+    "install COLMAP (Debian/Ubuntu: sudo apt-get install colmap; scripts/install_deps.sh does it; other systems: "
+    "https://colmap.github.io/install.html) or pass the path of the binary (SfmOptions::colmap_binary, "
+    "--colmap_path)";
+
+bool IsExecutableFile(const std::string& path) {
+  std::error_code ec;
+  return fs::is_regular_file(path, ec) && ::access(path.c_str(), X_OK) == 0;
+}
+
+}  // namespace
+
+std::string FindColmapBinary(const std::string& program) {
+  MVS2_CHECK(!program.empty(), "the colmap binary name is empty; " << kInstallAdvice);
+  if (program.find('/') != std::string::npos) {
+    MVS2_CHECK(IsExecutableFile(program), "colmap binary '" << program << "' does not exist or is not executable; "
+                                                            << kInstallAdvice);
+    return program;
+  }
+  const char* path_env = std::getenv("PATH");
+  std::istringstream dirs(path_env != nullptr ? path_env : "");
+  std::string dir;
+  while (std::getline(dirs, dir, ':')) {
+    if (dir.empty()) dir = ".";
+    const std::string candidate = (fs::path(dir) / program).string();
+    if (IsExecutableFile(candidate)) return candidate;
+  }
+  MVS2_THROW("'" << program << "' was not found on PATH (" << (path_env != nullptr ? path_env : "unset")
+                 << "); " << kInstallAdvice);
+}
+
+ColmapRunResult RunLogged(const std::string& binary, const std::vector<std::string>& args, const std::string& log_path) {
+  CreateDirectories(fs::path(log_path).parent_path().string());
+  {
+    std::ofstream log(log_path, std::ios::app);
+    MVS2_CHECK(log.is_open(), log_path << ": cannot open the log for writing: " << std::strerror(errno));
+    log << "$ " << binary;
+    for (const std::string& arg : args) log << " " << arg;
+    log << "\n";
+  }
+  std::vector<std::string> env_strings;
+  bool has_qt_platform = false;
+  for (char** e = environ; e != nullptr && *e != nullptr; ++e) {
+    env_strings.emplace_back(*e);
+    if (env_strings.back().rfind("QT_QPA_PLATFORM=", 0) == 0) has_qt_platform = true;
+  }
+  // colmap links Qt even for its command-line steps; without a display Qt aborts unless told to draw nowhere.
+  if (!has_qt_platform) env_strings.emplace_back("QT_QPA_PLATFORM=offscreen");
+  std::vector<char*> envp;
+  for (std::string& s : env_strings) envp.push_back(s.data());
+  envp.push_back(nullptr);
+  std::vector<std::string> argv_strings = {binary};
+  argv_strings.insert(argv_strings.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (std::string& s : argv_strings) argv.push_back(s.data());
+  argv.push_back(nullptr);
+
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log_path.c_str(), O_WRONLY | O_APPEND | O_CREAT, 0644);
+  posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
+  posix_spawn_file_actions_addopen(&actions, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
+  const auto start = std::chrono::steady_clock::now();
+  pid_t pid = 0;
+  const int spawn_error = ::posix_spawn(&pid, binary.c_str(), &actions, nullptr, argv.data(), envp.data());
+  posix_spawn_file_actions_destroy(&actions);
+  MVS2_CHECK(spawn_error == 0, "cannot start '" << binary << "': " << std::strerror(spawn_error));
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0) {
+    MVS2_CHECK(errno == EINTR, "waiting for '" << binary << "' failed: " << std::strerror(errno));
+  }
+  ColmapRunResult result;
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  return result;
+}
+
+std::string TailOfFile(const std::string& path, int num_lines) {
+  std::ifstream in(path);
+  std::deque<std::string> lines;
+  std::string line;
+  while (std::getline(in, line)) {
+    lines.push_back(line);
+    if (static_cast<int>(lines.size()) > num_lines) lines.pop_front();
+  }
+  std::string tail;
+  for (const std::string& l : lines) tail += l + "\n";
+  return tail;
+}
+
+ColmapRunResult RunColmapStep(const std::string& binary, const std::string& step, const std::vector<std::string>& args,
+                              const std::string& log_path) {
+  std::vector<std::string> full_args = {step};
+  full_args.insert(full_args.end(), args.begin(), args.end());
+  const ColmapRunResult result = RunLogged(binary, full_args, log_path);
+  MVS2_CHECK(result.exit_code == 0, "colmap " << step << " failed with exit code " << result.exit_code
+                                              << " (log: " << log_path << "); last lines of the log:\n"
+                                              << TailOfFile(log_path, 15));
+  return result;
+}
+
+void SfmOptions::Check() const {
+  MVS2_CHECK(!colmap_binary.empty(), "SfmOptions: colmap_binary is empty");
+  bool known_model = false;
+  for (const CameraModelInfo& info : CameraModels()) known_model = known_model || camera_model == info.name;
+  MVS2_CHECK(known_model, "SfmOptions: camera_model '" << camera_model << "' is not a COLMAP camera model");
+  MVS2_CHECK(matcher == "auto" || matcher == "exhaustive" || matcher == "sequential",
+             "SfmOptions: matcher must be auto, exhaustive or sequential, got '" << matcher << "'");
+  MVS2_CHECK(exhaustive_max_images >= 2, "SfmOptions: exhaustive_max_images must be at least 2, got "
+                                             << exhaustive_max_images);
+  MVS2_CHECK(sequential_overlap >= 1, "SfmOptions: sequential_overlap must be at least 1, got " << sequential_overlap);
+  MVS2_CHECK(max_num_features >= 100, "SfmOptions: max_num_features must be at least 100, got " << max_num_features);
+  MVS2_CHECK(abs_pose_min_num_inliers >= 4, "SfmOptions: abs_pose_min_num_inliers must be at least 4, got "
+                                                << abs_pose_min_num_inliers);
+  MVS2_CHECK(abs_pose_min_inlier_ratio > 0 && abs_pose_min_inlier_ratio <= 1,
+             "SfmOptions: abs_pose_min_inlier_ratio must be in (0, 1], got " << abs_pose_min_inlier_ratio);
+  MVS2_CHECK(init_min_num_inliers >= 8, "SfmOptions: init_min_num_inliers must be at least 8, got "
+                                            << init_min_num_inliers);
+  MVS2_CHECK(max_image_size == -1 || max_image_size >= 16,
+             "SfmOptions: max_image_size must be -1 (keep) or at least 16, got " << max_image_size);
+  MVS2_CHECK(num_threads == -1 || num_threads >= 1, "SfmOptions: num_threads must be -1 or positive, got "
+                                                        << num_threads);
+  static const char* const kSteps[] = {"feature_extractor", "exhaustive_matcher", "sequential_matcher", "mapper",
+                                       "image_undistorter"};
+  for (const auto& entry : extra_args) {
+    MVS2_CHECK(std::find(std::begin(kSteps), std::end(kSteps), entry.first) != std::end(kSteps),
+               "SfmOptions: extra_args names unknown step '" << entry.first << "'");
+  }
+}
+
+SfmResult RunSfm(const std::string& image_path, const std::string& workspace_path, const SfmOptions& options) {
+  options.Check();
+  const std::string binary = FindColmapBinary(options.colmap_binary);
+  SfmResult result;
+  result.workspace_path = workspace_path;
+  result.input_images = ListImages(image_path);
+  MVS2_CHECK(result.input_images.size() >= 2,
+             image_path << ": SfM needs at least 2 images, found " << result.input_images.size());
+  const fs::path sfm = fs::path(workspace_path) / "sfm";
+  // sfm/ holds only what this driver made: a stale database would make feature_extractor skip images, stale
+  // models would be mistaken for new ones.
+  std::error_code ec;
+  fs::remove_all(sfm, ec);
+  MVS2_CHECK(!ec, sfm.string() << ": cannot clear the previous SfM run: " << ec.message());
+  const std::string database = (sfm / "database.db").string();
+  const std::string sparse = (sfm / "sparse").string();
+  result.log_dir = (sfm / "logs").string();
+  CreateDirectories(sparse);
+  CreateDirectories(result.log_dir);
+
+  const std::string threads = std::to_string(options.num_threads);
+  const bool exhaustive =
+      options.matcher == "exhaustive" ||
+      (options.matcher == "auto" && static_cast<int>(result.input_images.size()) <= options.exhaustive_max_images);
+  struct Step {
+    std::string name;
+    std::vector<std::string> args;
+  };
+  std::vector<Step> steps;
+  steps.push_back({"feature_extractor",
+                   {"--database_path", database, "--image_path", image_path, "--ImageReader.camera_model",
+                    options.camera_model, "--ImageReader.single_camera", options.single_camera ? "1" : "0",
+                    "--SiftExtraction.use_gpu", "0", "--SiftExtraction.num_threads", threads,
+                    "--SiftExtraction.max_num_features", std::to_string(options.max_num_features)}});
+  if (exhaustive) {
+    steps.push_back({"exhaustive_matcher",
+                     {"--database_path", database, "--SiftMatching.use_gpu", "0", "--SiftMatching.num_threads",
+                      threads}});
+  } else {
+    steps.push_back({"sequential_matcher",
+                     {"--database_path", database, "--SiftMatching.use_gpu", "0", "--SiftMatching.num_threads",
+                      threads, "--SequentialMatching.overlap", std::to_string(options.sequential_overlap)}});
+  }
+  std::ostringstream ratio;
+  ratio << std::setprecision(17) << options.abs_pose_min_inlier_ratio;
+  steps.push_back({"mapper",
+                   {"--database_path", database, "--image_path", image_path, "--output_path", sparse,
+                    "--Mapper.num_threads", threads, "--Mapper.abs_pose_min_num_inliers",
+                    std::to_string(options.abs_pose_min_num_inliers), "--Mapper.abs_pose_min_inlier_ratio",
+                    ratio.str(), "--Mapper.init_min_num_inliers", std::to_string(options.init_min_num_inliers),
+                    "--Mapper.ba_refine_principal_point", options.refine_principal_point ? "1" : "0"}});
+  steps.push_back({"image_undistorter",
+                   {"--image_path", image_path, "--input_path", "", "--output_path", workspace_path,
+                    "--output_type", "COLMAP", "--max_image_size", std::to_string(options.max_image_size)}});
+
+  const auto log_path = [&](size_t s) {
+    std::ostringstream name;
+    name << std::setw(2) << std::setfill('0') << s + 1 << "_" << steps[s].name << ".log";
+    return (fs::path(result.log_dir) / name.str()).string();
+  };
+  Progress progress("SfM", steps.size(), options.progress);
+  for (size_t s = 0; s < steps.size(); ++s) {
+    Step& step = steps[s];
+    if (step.name == "image_undistorter") {
+      // Keep the model with the most registered images.
+      for (const fs::directory_entry& entry : fs::directory_iterator(sparse)) {
+        if (!entry.is_directory()) continue;
+        ++result.num_models;
+        const Reconstruction model = ReadSparseModel(entry.path().string());
+        if (result.model_path.empty() || model.images.size() > result.registered_images.size()) {
+          result.model_path = entry.path().string();
+          result.registered_images.clear();
+          for (const Image& image : model.images) result.registered_images.push_back(image.name);
+        }
+      }
+      MVS2_CHECK(result.num_models > 0, "colmap mapper registered no images of " << image_path << " (log: "
+                                                                                 << log_path(s - 1)
+                                                                                 << "); last lines of the log:\n"
+                                                                                 << TailOfFile(log_path(s - 1), 15));
+      std::sort(result.registered_images.begin(), result.registered_images.end());
+      std::set_difference(result.input_images.begin(), result.input_images.end(), result.registered_images.begin(),
+                          result.registered_images.end(), std::back_inserter(result.dropped_images));
+      step.args[3] = result.model_path;  // --input_path
+    }
+    // colmap logs through glog, to /tmp files by default; on stderr its messages land in our log.
+    step.args.insert(step.args.begin(), {"--log_to_stderr", "1"});
+    const auto extra = options.extra_args.find(step.name);
+    if (extra != options.extra_args.end()) step.args.insert(step.args.end(), extra->second.begin(), extra->second.end());
+    const ColmapRunResult run = RunColmapStep(binary, step.name, step.args, log_path(s));
+    result.timings.push_back({step.name, run.seconds});
+    progress.Step(step.name);
+  }
+  progress.Finish();
+  return result;
+}
+
+std::string FormatSfmResult(const SfmResult& result) {
+  std::ostringstream out;
+  out << std::fixed << std::setprecision(1);
+  out << "SfM: " << result.registered_images.size() << " of " << result.input_images.size()
+      << " images registered (model " << result.model_path << ", " << result.num_models << " model(s))\n";
+  if (!result.dropped_images.empty()) {
+    out << "SfM: " << result.dropped_images.size() << " image(s) dropped:";
+    for (const std::string& name : result.dropped_images) out << " " << name;
+    out << "\n";
+  }
+  for (const SfmStepTiming& timing : result.timings) out << "SfM: " << timing.step << " " << timing.seconds << " s\n";
+  out << "SfM: dense workspace " << result.workspace_path << ", logs in " << result.log_dir << "\n";
+  return out.str();
+}
+
+}  // namespace colmap
+}  // namespace mvs2
