@@ -13,8 +13,12 @@ PACKAGES=(
   # colmap_plugin: the colmap binary for SfM, undistortion and meshing; OpenCV for images; Ceres for the
   # similarity alignment of SfM models; Boost for command lines
   colmap libopencv-dev libceres-dev libboost-program-options-dev
+  # network: LibTorch (CPU; oneDNN for the 3D convolutions)
+  libtorch-dev
   # evaluation and fusion: k-d trees, outlier removal, voxel grids
   libpcl-dev
+  # benchmarks: peak memory of the programs they compare (GNU time)
+  time
 )
 
 missing=()

@@ -5,6 +5,8 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${MVS2_BUILD_DIR:-$root/build}"
 jobs="$(nproc)"
+# ccache keys on relative paths below the project, so a fresh clone elsewhere (CI) reuses earlier builds.
+export CCACHE_BASEDIR="$root" CCACHE_NOHASHDIR=1
 
 "$root/scripts/install_deps.sh"
 

@@ -1,0 +1,13 @@
+# Benchmarks: executables, not tests. Run by hand; results go to docs/BENCHMARKS.md.
+find_package(Torch REQUIRED)
+
+add_executable(network_bench network_bench.cc)
+target_link_libraries(network_bench PRIVATE mvs2_network mvs2_core ${TORCH_LIBRARIES})
+mvs2_target_warnings(network_bench)
+
+# bench/fusion_bench: colmap stereo_fusion against mvs2 stereo_fusion on the same maps (needs pipelines/mvs2).
+find_package(Boost 1.74 REQUIRED COMPONENTS program_options)
+add_executable(fusion_bench fusion_bench.cc)
+target_link_libraries(fusion_bench PRIVATE mvs2_pipelines Boost::program_options)
+mvs2_target_warnings(fusion_bench)
+add_dependencies(fusion_bench mvs2)

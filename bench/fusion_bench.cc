@@ -1,0 +1,227 @@
+// Fusion benchmark: `colmap stereo_fusion` against `mvs2 stereo_fusion` on the same depth and normal maps of
+// rendered scenes (exact maps, and exact plus noise and outliers), scored with the cloud metrics of
+// `mvs2 eval cloud` against the scene's dense ground truth. Prints a markdown table and, with --docs, writes it
+// into that file's "Fusion" section.
+//
+//   build/bench/fusion_bench [--work DIR] [--threads 2] [--views 16] [--width 640] [--height 480]
+//                            [--docs docs/BENCHMARKS.md]
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <ctime>
+#include <fcntl.h>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+
+#include <boost/program_options.hpp>
+
+#include "colmap_plugin/colmap_runner.h"
+#include "core/error.h"
+#include "core/file_io.h"
+#include "core/startup.h"
+#include "pipelines/eval_cloud.h"
+#include "pipelines/synth_render.h"
+#include "pipelines/synth_workspace.h"
+#include "pipelines/synth_writer.h"
+
+namespace fs = std::filesystem;
+namespace po = boost::program_options;
+
+namespace mvs2 {
+namespace {
+
+struct Measured {
+  double seconds = 0;
+  double peak_mb = 0;
+};
+
+// Runs a program with its output to `log`, and measures its wall time and peak resident memory. The peak
+// comes from GNU time (a small parent): the rusage of a child forked from this process would count the pages
+// it shares with us, the rendered scene included.
+Measured RunMeasured(const std::vector<std::string>& argv, const std::string& log) {
+  const std::string rss_file = log + ".rss";
+  std::vector<std::string> full = {"/usr/bin/time", "-f", "%M", "-o", rss_file};
+  full.insert(full.end(), argv.begin(), argv.end());
+  const auto start = std::chrono::steady_clock::now();
+  const pid_t pid = fork();
+  MVS2_CHECK(pid >= 0, "fork failed");
+  if (pid == 0) {
+    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd >= 0) {
+      dup2(fd, 1);
+      dup2(fd, 2);
+    }
+    setenv("QT_QPA_PLATFORM", "offscreen", 0);
+    std::vector<char*> args;
+    for (const std::string& a : full) args.push_back(const_cast<char*>(a.c_str()));
+    args.push_back(nullptr);
+    execv(args[0], args.data());
+    _exit(127);
+  }
+  int status = 0;
+  MVS2_CHECK(waitpid(pid, &status, 0) == pid, "waitpid failed for " << argv[0]);
+  Measured m;
+  m.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  MVS2_CHECK(WIFEXITED(status) && WEXITSTATUS(status) == 0,
+             argv[0] << " " << (argv.size() > 1 ? argv[1] : "") << " failed (is /usr/bin/time installed? "
+                     << "scripts/install_deps.sh installs it); see " << log << ":\n"
+                     << colmap::TailOfFile(log, 15));
+  m.peak_mb = std::stod(ReadFile(rss_file)) / 1024.0;
+  return m;
+}
+
+struct Row {
+  std::string variant, method;
+  Measured run;
+  size_t points = 0;
+  eval::CloudEvalResult eval;
+};
+
+std::string Fixed(double v, int digits) {
+  std::ostringstream out;
+  out << std::fixed << std::setprecision(digits) << v;
+  return out.str();
+}
+
+int Main(int argc, char** argv) {
+  InitProcess();
+  std::string work = "/tmp/mvs2_fusion_bench", docs;
+  int threads = 2;
+  synth::SynthOptions synth_options;
+  synth_options.verbose = false;
+  po::options_description desc("fusion_bench");
+  desc.add_options()("help,h", "help")("work", po::value(&work)->default_value(work), "scratch folder")(
+      "threads", po::value(&threads)->default_value(threads), "threads for both fusions")(
+      "views", po::value(&synth_options.num_views)->default_value(synth_options.num_views), "views")(
+      "width", po::value(&synth_options.width)->default_value(synth_options.width), "image width")(
+      "height", po::value(&synth_options.height)->default_value(synth_options.height), "image height")(
+      "docs", po::value(&docs), "markdown file whose Fusion section is replaced by the table");
+  po::variables_map vm;
+  po::store(po::parse_command_line(argc, argv, desc), vm);
+  if (vm.count("help")) {
+    std::cout << desc << "\n";
+    return 0;
+  }
+  po::notify(vm);
+  const std::string self_dir = fs::canonical("/proc/self/exe").parent_path().string();
+  const std::string mvs2_binary = (fs::path(self_dir) / ".." / "pipelines" / "mvs2").lexically_normal().string();
+  const std::string colmap_binary = colmap::FindColmapBinary();
+
+  CreateDirectories(work);
+  const std::string synth_dir = work + "/scene";
+  std::cout << "rendering " << synth_options.scene << " (" << synth_options.num_views << " views, "
+            << synth_options.width << "x" << synth_options.height << ")" << std::endl;
+  const synth::SynthResult scene = synth::RenderScene(synth_options);
+  synth::WriteSynthScene(scene, synth_dir);
+
+  eval::CloudEvalOptions eval_options;
+  eval_options.crop = true;
+  eval_options.bbox = scene.scene->roi;
+  const std::vector<Eigen::Vector3f> gt = eval::ReadPointCloud(synth_dir + "/gt/points.ply");
+
+  struct Variant {
+    std::string name;
+    double noise, outliers;
+  };
+  const std::vector<Variant> variants = {{"exact", 0, 0}, {"noisy (0.2% depth noise, 10% outliers; exact normals)", 0.002, 0.1}};
+  const std::string t = std::to_string(threads);
+  std::vector<Row> rows;
+  for (size_t v = 0; v < variants.size(); ++v) {
+    const std::string ws = work + "/ws" + std::to_string(v);
+    MapPerturbation perturbation;
+    perturbation.relative_noise = variants[v].noise;
+    perturbation.outlier_fraction = variants[v].outliers;
+    perturbation.seed = 7 + v;
+    MakeWorkspaceFromSynth(synth_dir, ws, perturbation);
+    struct Method {
+      std::string name;
+      std::vector<std::string> argv;
+    };
+    const std::vector<Method> methods = {
+        {"colmap stereo_fusion (defaults)",
+         {colmap_binary, "stereo_fusion", "--workspace_path", ws, "--output_path", ws + "/colmap.ply",
+          "--StereoFusion.num_threads", t}},
+        {"mvs2 stereo_fusion (defaults)",
+         {mvs2_binary, "stereo_fusion", "--workspace_path", ws, "--output_path", ws + "/mvs2.ply",
+          "--StereoFusion.num_threads", t}},
+        {"mvs2 stereo_fusion (min_num_pixels 5, as colmap)",
+         {mvs2_binary, "stereo_fusion", "--workspace_path", ws, "--output_path", ws + "/mvs2_min5.ply",
+          "--StereoFusion.num_threads", t, "--StereoFusion.min_num_pixels", "5"}},
+    };
+    for (const Method& method : methods) {
+      Row row;
+      row.variant = variants[v].name;
+      row.method = method.name;
+      const std::string ply = method.argv[5];
+      row.run = RunMeasured(method.argv, ply + ".log");
+      const std::vector<Eigen::Vector3f> pred = eval::ReadPointCloud(ply);
+      row.points = pred.size();
+      row.eval = eval::EvaluateCloud(gt, pred, eval_options);
+      std::cout << row.variant << " | " << row.method << ": " << Fixed(row.run.seconds, 2) << " s, "
+                << row.points << " points" << std::endl;
+      rows.push_back(row);
+    }
+  }
+
+  // The table: times and ratios against colmap within each variant, cloud metrics at the default taus.
+  std::ostringstream table;
+  const auto& taus = rows.front().eval.scores;
+  table << "| maps | method | wall s | speed-up vs colmap | peak MB | points | acc. mean | compl. mean |";
+  for (const eval::TauScore& s : taus) table << " F@" << Fixed(100 * s.fraction, 1) << "% |";
+  table << "\n|---|---|---|---|---|---|---|---|";
+  for (size_t i = 0; i < taus.size(); ++i) table << "---|";
+  table << "\n";
+  for (const Row& row : rows) {
+    const Row& base = *std::find_if(rows.begin(), rows.end(), [&](const Row& r) { return r.variant == row.variant; });
+    table << "| " << row.variant << " | " << row.method << " | " << Fixed(row.run.seconds, 2) << " | "
+          << Fixed(base.run.seconds / row.run.seconds, 2) << "x"
+          << " | " << Fixed(row.run.peak_mb, 0) << " | " << row.points << " | "
+          << Fixed(row.eval.accuracy_mean, 4) << " | " << Fixed(row.eval.completeness_mean, 4) << " |";
+    for (const eval::TauScore& s : row.eval.scores) table << " " << Fixed(s.fscore, 3) << " |";
+    table << "\n";
+  }
+  char date[32];
+  const std::time_t now = std::time(nullptr);
+  std::strftime(date, sizeof(date), "%Y-%m-%d", std::gmtime(&now));
+  std::ostringstream section;
+  section << "## Fusion: mvs2 stereo_fusion against colmap stereo_fusion\n\n"
+          << "Scene `mvs2 synth --scene " << synth_options.scene << "` (" << synth_options.num_views << " views, "
+          << synth_options.width << "x" << synth_options.height << "), the same depth and normal maps for both, "
+          << threads << " threads each. Cloud metrics against `gt/points.ply` cropped to the scene's evaluation "
+          << "box (diagonal " << Fixed(rows.front().eval.diagonal, 3) << " scene units; taus are fractions of "
+          << "it). Machine: " << threads << "-thread run on the development VM (2 cores); date " << date
+          << "; command `build/bench/fusion_bench --threads " << threads << " --docs docs/BENCHMARKS.md`.\n\n"
+          << table.str() << "\n";
+  std::cout << "\n" << section.str();
+  if (!docs.empty()) {
+    std::string text = fs::exists(docs) ? ReadFile(docs) : "# Benchmarks\n\n";
+    const std::string heading = "## Fusion: mvs2 stereo_fusion against colmap stereo_fusion";
+    const size_t begin = text.find(heading);
+    if (begin == std::string::npos) {
+      text += "\n" + section.str();
+    } else {
+      const size_t end = text.find("\n## ", begin + heading.size());
+      text.replace(begin, end == std::string::npos ? std::string::npos : end + 1 - begin, section.str());
+    }
+    WriteTextFileAtomic(docs, text);
+    std::cout << "wrote " << docs << std::endl;
+  }
+  return 0;
+}
+
+}  // namespace
+}  // namespace mvs2
+
+int main(int argc, char** argv) {
+  try {
+    return mvs2::Main(argc, argv);
+  } catch (const std::exception& e) {
+    std::cerr << "error: " << e.what() << std::endl;
+    return 1;
+  }
+}
