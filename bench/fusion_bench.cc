@@ -5,13 +5,9 @@
 //
 //   build/bench/fusion_bench [--work DIR] [--threads 2] [--views 16] [--width 640] [--height 480]
 //                            [--docs docs/BENCHMARKS.md]
-#include <sys/wait.h>
-#include <unistd.h>
 
-#include <chrono>
 #include <cmath>
 #include <ctime>
-#include <fcntl.h>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -40,37 +36,19 @@ struct Measured {
   double peak_mb = 0;
 };
 
-// Runs a program with its output to `log`, and measures its wall time and peak resident memory. The peak
-// comes from GNU time (a small parent): the rusage of a child forked from this process would count the pages
-// it shares with us, the rendered scene included.
+// Runs a program with its output to `log` (colmap_plugin's runner), and measures its wall time and peak resident
+// memory. The peak comes from GNU time (a small parent): the rusage of a child forked from this process would
+// count the pages it shares with us, the rendered scene included.
 Measured RunMeasured(const std::vector<std::string>& argv, const std::string& log) {
   const std::string rss_file = log + ".rss";
-  std::vector<std::string> full = {"/usr/bin/time", "-f", "%M", "-o", rss_file};
-  full.insert(full.end(), argv.begin(), argv.end());
-  const auto start = std::chrono::steady_clock::now();
-  const pid_t pid = fork();
-  MVS2_CHECK(pid >= 0, "fork failed");
-  if (pid == 0) {
-    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    if (fd >= 0) {
-      dup2(fd, 1);
-      dup2(fd, 2);
-    }
-    setenv("QT_QPA_PLATFORM", "offscreen", 0);
-    std::vector<char*> args;
-    for (const std::string& a : full) args.push_back(const_cast<char*>(a.c_str()));
-    args.push_back(nullptr);
-    execv(args[0], args.data());
-    _exit(127);
-  }
-  int status = 0;
-  MVS2_CHECK(waitpid(pid, &status, 0) == pid, "waitpid failed for " << argv[0]);
+  std::vector<std::string> args = {"-f", "%M", "-o", rss_file};
+  args.insert(args.end(), argv.begin(), argv.end());
+  const colmap::ColmapRunResult run = colmap::RunLogged("/usr/bin/time", args, log);
+  MVS2_CHECK(run.exit_code == 0, argv[0] << " " << (argv.size() > 1 ? argv[1] : "") << " failed (is /usr/bin/time "
+                                         << "installed? scripts/install_deps.sh installs it); see " << log << ":\n"
+                                         << colmap::TailOfFile(log, 15));
   Measured m;
-  m.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  MVS2_CHECK(WIFEXITED(status) && WEXITSTATUS(status) == 0,
-             argv[0] << " " << (argv.size() > 1 ? argv[1] : "") << " failed (is /usr/bin/time installed? "
-                     << "scripts/install_deps.sh installs it); see " << log << ":\n"
-                     << colmap::TailOfFile(log, 15));
+  m.seconds = run.seconds;
   m.peak_mb = std::stod(ReadFile(rss_file)) / 1024.0;
   return m;
 }

@@ -4,11 +4,11 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
-#include <map>
 #include <numeric>
 
 #include "colmap_plugin/dense_io.h"
 #include "colmap_plugin/sparse_model.h"
+#include "colmap_plugin/view_selection.h"
 #include "core/depth_geometry.h"
 #include "core/error.h"
 
@@ -42,32 +42,21 @@ Eigen::AlignedBox3d ReadBoundingBox(const std::string& path) {
 // neighbour choice for fusion), best first, ties to the earlier image, at most `max_neighbors`.
 std::vector<std::vector<int>> NeighborsBySharedPoints(const colmap::Reconstruction& model,
                                                       const std::vector<int>& model_indices, int max_neighbors) {
-  const size_t n = model_indices.size();
-  std::map<uint32_t, int> view_of_image_id;
-  for (size_t v = 0; v < n; ++v) view_of_image_id[model.images[model_indices[v]].image_id] = static_cast<int>(v);
-  std::vector<int> shared(n * n, 0);
-  std::vector<int> seen;
-  for (const colmap::Point3D& point : model.points3D) {
-    seen.clear();
-    for (const colmap::TrackElement& element : point.track) {
-      const auto it = view_of_image_id.find(element.image_id);
-      if (it != view_of_image_id.end()) seen.push_back(it->second);
+  const std::vector<std::vector<colmap::ViewNeighbor>> pairs = colmap::ScoreViewPairs(model, {});
+  std::vector<int> view_of_image(model.images.size(), -1);
+  for (size_t v = 0; v < model_indices.size(); ++v) view_of_image[model_indices[v]] = static_cast<int>(v);
+  std::vector<std::vector<int>> neighbors(model_indices.size());
+  for (size_t v = 0; v < model_indices.size(); ++v) {
+    std::vector<colmap::ViewNeighbor> shared;
+    for (const colmap::ViewNeighbor& pair : pairs[model_indices[v]]) {
+      if (pair.num_shared_points > 0 && view_of_image[pair.image] >= 0) shared.push_back(pair);
     }
-    std::sort(seen.begin(), seen.end());
-    seen.erase(std::unique(seen.begin(), seen.end()), seen.end());
-    for (size_t a = 0; a < seen.size(); ++a)
-      for (size_t b = a + 1; b < seen.size(); ++b) {
-        ++shared[seen[a] * n + seen[b]];
-        ++shared[seen[b] * n + seen[a]];
-      }
-  }
-  std::vector<std::vector<int>> neighbors(n);
-  for (size_t v = 0; v < n; ++v) {
-    std::vector<int>& list = neighbors[v];
-    for (size_t w = 0; w < n; ++w)
-      if (w != v && shared[v * n + w] > 0) list.push_back(static_cast<int>(w));
-    std::stable_sort(list.begin(), list.end(), [&](int a, int b) { return shared[v * n + a] > shared[v * n + b]; });
-    if (list.size() > static_cast<size_t>(max_neighbors)) list.resize(max_neighbors);
+    std::sort(shared.begin(), shared.end(), [&](const colmap::ViewNeighbor& a, const colmap::ViewNeighbor& b) {
+      if (a.num_shared_points != b.num_shared_points) return a.num_shared_points > b.num_shared_points;
+      return view_of_image[a.image] < view_of_image[b.image];
+    });
+    if (shared.size() > static_cast<size_t>(max_neighbors)) shared.resize(max_neighbors);
+    for (const colmap::ViewNeighbor& pair : shared) neighbors[v].push_back(view_of_image[pair.image]);
   }
   return neighbors;
 }
@@ -137,10 +126,7 @@ StereoFusionSummary RunStereoFusion(const StereoFusionOptions& options) {
     }
     const std::string occlusion_path = (fs::path(workspace) / "stereo" / "occlusion_maps" / (name + ".bin")).string();
     if (!options.mask_path.empty()) {
-      const RgbImage mask_image = colmap::ReadImage((fs::path(options.mask_path) / (name + ".png")).string());
-      maps.mask.Resize(mask_image.width(), mask_image.height());
-      for (int r = 0; r < mask_image.height(); ++r)
-        for (int c = 0; c < mask_image.width(); ++c) maps.mask.at(r, c) = mask_image.at(r, c, 0);
+      maps.mask = colmap::ReadMask((fs::path(options.mask_path) / (name + ".png")).string());
     }
     if (options.use_occlusion_maps && fs::exists(occlusion_path)) {
       const DepthMap occlusion = colmap::ReadDepthMap(occlusion_path);
