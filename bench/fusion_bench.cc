@@ -4,8 +4,13 @@
 // into that file's "Fusion" section.
 //
 //   build/bench/fusion_bench [--work DIR] [--threads 2] [--views 16] [--width 640] [--height 480]
-//                            [--docs docs/BENCHMARKS.md]
+//                            [--repeat 1] [--docs docs/BENCHMARKS.md]
+//
+// With --repeat N every program runs N times and the fastest run counts (the machine is shared: the fastest
+// run is the one least disturbed). The start-up cost of each program (`mvs2 --help`, `colmap help`) is
+// measured the same way and reported under the table.
 
+#include <algorithm>
 #include <cmath>
 #include <ctime>
 #include <filesystem>
@@ -34,6 +39,7 @@ namespace {
 struct Measured {
   double seconds = 0;
   double peak_mb = 0;
+  double cpu_seconds = 0;  // user + system, all threads
 };
 
 // Runs a program with its output to `log` (colmap_plugin's runner), and measures its wall time and peak resident
@@ -41,7 +47,7 @@ struct Measured {
 // count the pages it shares with us, the rendered scene included.
 Measured RunMeasured(const std::vector<std::string>& argv, const std::string& log) {
   const std::string rss_file = log + ".rss";
-  std::vector<std::string> args = {"-f", "%M", "-o", rss_file};
+  std::vector<std::string> args = {"-f", "%M %U %S", "-o", rss_file};
   args.insert(args.end(), argv.begin(), argv.end());
   const colmap::ColmapRunResult run = colmap::RunLogged("/usr/bin/time", args, log);
   MVS2_CHECK(run.exit_code == 0, argv[0] << " " << (argv.size() > 1 ? argv[1] : "") << " failed (is /usr/bin/time "
@@ -49,8 +55,23 @@ Measured RunMeasured(const std::vector<std::string>& argv, const std::string& lo
                                          << colmap::TailOfFile(log, 15));
   Measured m;
   m.seconds = run.seconds;
-  m.peak_mb = std::stod(ReadFile(rss_file)) / 1024.0;
+  std::istringstream usage(ReadFile(rss_file));
+  double rss_kb = 0, user = 0, system = 0;
+  MVS2_CHECK(static_cast<bool>(usage >> rss_kb >> user >> system),
+             rss_file << ": expected 'KB user system' from GNU time");
+  m.peak_mb = rss_kb / 1024.0;
+  m.cpu_seconds = user + system;
   return m;
+}
+
+// The fastest of `repeat` runs (its peak memory with it).
+Measured RunFastest(const std::vector<std::string>& argv, const std::string& log, int repeat) {
+  Measured best;
+  for (int k = 0; k < repeat; ++k) {
+    const Measured m = RunMeasured(argv, log);
+    if (k == 0 || m.seconds < best.seconds) best = m;
+  }
+  return best;
 }
 
 struct Row {
@@ -69,12 +90,13 @@ std::string Fixed(double v, int digits) {
 int Main(int argc, char** argv) {
   InitProcess();
   std::string work = "/tmp/mvs2_fusion_bench", docs;
-  int threads = 2;
+  int threads = 2, repeat = 1;
   synth::SynthOptions synth_options;
   synth_options.verbose = false;
   po::options_description desc("fusion_bench");
   desc.add_options()("help,h", "help")("work", po::value(&work)->default_value(work), "scratch folder")(
       "threads", po::value(&threads)->default_value(threads), "threads for both fusions")(
+      "repeat", po::value(&repeat)->default_value(repeat), "runs per program; the fastest counts")(
       "views", po::value(&synth_options.num_views)->default_value(synth_options.num_views), "views")(
       "width", po::value(&synth_options.width)->default_value(synth_options.width), "image width")(
       "height", po::value(&synth_options.height)->default_value(synth_options.height), "image height")(
@@ -86,6 +108,7 @@ int Main(int argc, char** argv) {
     return 0;
   }
   po::notify(vm);
+  MVS2_CHECK(repeat >= 1, "fusion_bench: --repeat must be at least 1, got " << repeat);
   const std::string self_dir = fs::canonical("/proc/self/exe").parent_path().string();
   const std::string mvs2_binary = (fs::path(self_dir) / ".." / "pipelines" / "mvs2").lexically_normal().string();
   const std::string colmap_binary = colmap::FindColmapBinary();
@@ -136,7 +159,7 @@ int Main(int argc, char** argv) {
       row.variant = variants[v].name;
       row.method = method.name;
       const std::string ply = method.argv[5];
-      row.run = RunMeasured(method.argv, ply + ".log");
+      row.run = RunFastest(method.argv, ply + ".log", repeat);
       const std::vector<Eigen::Vector3f> pred = eval::ReadPointCloud(ply);
       row.points = pred.size();
       row.eval = eval::EvaluateCloud(gt, pred, eval_options);
@@ -146,19 +169,29 @@ int Main(int argc, char** argv) {
     }
   }
 
+  // Start-up alone: what each program costs before it reads anything.
+  const Measured mvs2_startup = RunFastest({mvs2_binary, "--help"}, work + "/mvs2_help.log", std::max(repeat, 3));
+  const Measured colmap_startup = RunFastest({colmap_binary, "help"}, work + "/colmap_help.log", std::max(repeat, 3));
+
   // The table: times and ratios against colmap within each variant, cloud metrics at the default taus.
   std::ostringstream table;
   const auto& taus = rows.front().eval.scores;
-  table << "| maps | method | wall s | speed-up vs colmap | peak MB | points | acc. mean | compl. mean |";
+  // "Without start-up" subtracts each program's own start-up (below the table) from its wall time.
+  table << "| maps | method | wall s | speed-up vs colmap | speed-up without start-up | CPU s | peak MB | points |"
+        << " acc. mean | compl. mean |";
   for (const eval::TauScore& s : taus) table << " F@" << Fixed(100 * s.fraction, 1) << "% |";
-  table << "\n|---|---|---|---|---|---|---|---|";
+  table << "\n|---|---|---|---|---|---|---|---|---|---|";
   for (size_t i = 0; i < taus.size(); ++i) table << "---|";
   table << "\n";
   for (const Row& row : rows) {
     const Row& base = *std::find_if(rows.begin(), rows.end(), [&](const Row& r) { return r.variant == row.variant; });
     table << "| " << row.variant << " | " << row.method << " | " << Fixed(row.run.seconds, 2) << " | "
-          << Fixed(base.run.seconds / row.run.seconds, 2) << "x"
-          << " | " << Fixed(row.run.peak_mb, 0) << " | " << row.points << " | "
+          << Fixed(base.run.seconds / row.run.seconds, 2) << "x | "
+          << Fixed((base.run.seconds - colmap_startup.seconds) /
+                       std::max(0.01, row.run.seconds - (&row == &base ? colmap_startup : mvs2_startup).seconds),
+                   2)
+          << "x | " << Fixed(row.run.cpu_seconds, 2) << " | " << Fixed(row.run.peak_mb, 0) << " | " << row.points
+          << " | "
           << Fixed(row.eval.accuracy_mean, 4) << " | " << Fixed(row.eval.completeness_mean, 4) << " |";
     for (const eval::TauScore& s : row.eval.scores) table << " " << Fixed(s.fscore, 3) << " |";
     table << "\n";
@@ -173,8 +206,13 @@ int Main(int argc, char** argv) {
           << threads << " threads each. Cloud metrics against `gt/points.ply` cropped to the scene's evaluation "
           << "box (diagonal " << Fixed(rows.front().eval.diagonal, 3) << " scene units; taus are fractions of "
           << "it). Machine: " << threads << "-thread run on the development VM (2 cores); date " << date
-          << "; command `build/bench/fusion_bench --threads " << threads << " --docs docs/BENCHMARKS.md`.\n\n"
-          << table.str() << "\n";
+          << "; command `build/bench/fusion_bench --threads " << threads << " --repeat " << repeat
+          << " --docs docs/BENCHMARKS.md`" << (repeat > 1 ? " (wall time: the fastest of the runs)" : "")
+          << ".\n\n"
+          << table.str() << "\nStart-up alone, measured in the same run (fastest of " << std::max(repeat, 3)
+          << "): `mvs2 --help` " << Fixed(mvs2_startup.seconds, 2) << " s, " << Fixed(mvs2_startup.peak_mb, 0)
+          << " MB; `colmap help` " << Fixed(colmap_startup.seconds, 2) << " s, " << Fixed(colmap_startup.peak_mb, 0)
+          << " MB.\n\n";
   std::cout << "\n" << section.str();
   if (!docs.empty()) {
     std::string text = fs::exists(docs) ? ReadFile(docs) : "# Benchmarks\n\n";

@@ -240,47 +240,51 @@ void WriteFusionConfig(const std::string& path, const std::vector<std::string>& 
   });
 }
 
-void WriteFusedPly(const std::string& path, const std::vector<FusedPoint>& points) {
+void WriteFusedPly(const std::string& path, const PointCloud& points) {
+  points.CheckConsistent();
   for (size_t i = 0; i < points.size(); ++i) {
-    MVS2_CHECK(points[i].xyz.allFinite() && points[i].normal.allFinite(),
-               path << ": point " << i << " is not finite: xyz [" << points[i].xyz.transpose() << "], normal ["
-                    << points[i].normal.transpose() << "]");
+    MVS2_CHECK(points.xyz[i].allFinite() && points.normal[i].allFinite(),
+               path << ": point " << i << " is not finite: xyz [" << points.xyz[i].transpose() << "], normal ["
+                    << points.normal[i].transpose() << "]");
   }
-  // The same header bytes as COLMAP's WriteBinaryPlyPoints (util/ply.cc) with normals and colours.
+  // The same header bytes as COLMAP's WriteBinaryPlyPoints (util/ply.cc) with normals and colours. Records are
+  // assembled in chunks and written with one call each: per-value stream writes dominate for millions of points.
+  constexpr size_t kRecord = 6 * sizeof(float) + 3;
+  constexpr size_t kChunk = 1 << 16;
   WriteFileAtomic(path, [&](std::ostream& out) {
     out << "ply\nformat binary_little_endian 1.0\nelement vertex " << points.size() << "\n"
         << "property float x\nproperty float y\nproperty float z\n"
         << "property float nx\nproperty float ny\nproperty float nz\n"
         << "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n";
-    // 27 bytes per point, assembled in a buffer: per-value stream writes dominate for millions of points.
-    constexpr size_t kRecord = 6 * sizeof(float) + 3;
-    std::string buffer;
-    buffer.reserve(std::min<size_t>(points.size(), 1 << 16) * kRecord);
-    for (size_t i = 0; i < points.size(); ++i) {
-      const FusedPoint& point = points[i];
-      char record[kRecord];
-      std::memcpy(record, point.xyz.data(), 3 * sizeof(float));
-      std::memcpy(record + 3 * sizeof(float), point.normal.data(), 3 * sizeof(float));
-      std::memcpy(record + 6 * sizeof(float), point.rgb.data(), 3);
-      buffer.append(record, kRecord);
-      if (buffer.size() >= (1 << 16) * kRecord || i + 1 == points.size()) {
-        out.write(buffer.data(), static_cast<std::streamsize>(buffer.size()));
-        buffer.clear();
+    std::vector<char> buffer(std::min(points.size(), kChunk) * kRecord);
+    for (size_t begin = 0; begin < points.size(); begin += kChunk) {
+      const size_t end = std::min(points.size(), begin + kChunk);
+      char* record = buffer.data();
+      for (size_t i = begin; i < end; ++i, record += kRecord) {
+        std::memcpy(record, points.xyz[i].data(), 3 * sizeof(float));
+        std::memcpy(record + 3 * sizeof(float), points.normal[i].data(), 3 * sizeof(float));
+        std::memcpy(record + 6 * sizeof(float), points.rgb[i].data(), 3);
       }
+      out.write(buffer.data(), static_cast<std::streamsize>((end - begin) * kRecord));
     }
   });
   WriteFileAtomic(path + ".vis", [&](std::ostream& out) {
     WriteBinary<uint64_t>(out, points.size());
     std::vector<uint32_t> buffer;
+    buffer.reserve(1 << 18);
     for (size_t i = 0; i < points.size(); ++i) {
-      buffer.push_back(static_cast<uint32_t>(points[i].visibility.size()));
-      buffer.insert(buffer.end(), points[i].visibility.begin(), points[i].visibility.end());
+      buffer.push_back(static_cast<uint32_t>(points.NumViews(i)));
+      buffer.insert(buffer.end(), points.VisibilityBegin(i), points.VisibilityEnd(i));
       if (buffer.size() >= (1 << 18) || i + 1 == points.size()) {
         out.write(reinterpret_cast<const char*>(buffer.data()), static_cast<std::streamsize>(buffer.size() * 4));
         buffer.clear();
       }
     }
   });
+}
+
+void WriteFusedPly(const std::string& path, const std::vector<FusedPoint>& points) {
+  WriteFusedPly(path, PointCloud::FromPoints(points));
 }
 
 std::vector<FusedPoint> ReadFusedPly(const std::string& path) {

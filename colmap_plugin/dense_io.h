@@ -43,6 +43,7 @@ using FusedPoint = ::mvs2::FusedPoint;
 
 // fused.ply exactly as colmap stereo_fusion writes it (binary_little_endian 1.0; float x y z nx ny nz, uchar
 // red green blue) and, beside it, PATH.vis (u64 count, then per point u32 n and n u32 image indices).
+void WriteFusedPly(const std::string& path, const PointCloud& points);
 void WriteFusedPly(const std::string& path, const std::vector<FusedPoint>& points);
 // Reads fused.ply and, when present, PATH.vis (visibility left empty otherwise).
 std::vector<FusedPoint> ReadFusedPly(const std::string& path);

@@ -79,9 +79,10 @@ struct FusionStats {
 
 // Fuses the views in order; each view is checked against `views[i].neighbors` (an empty list means every
 // other view). Points carry the mean position, the normalised mean normal (world frame), the mean colour and
-// the sorted indices of the agreeing views. Deterministic: the result does not depend on num_threads.
-std::vector<FusedPoint> FuseDepthMaps(const ViewSet& views, const MapLoader& loader, const FusionOptions& options,
-                                      FusionStats* stats = nullptr);
+// the sorted indices of the agreeing views, in one flat PointCloud (no per-point allocations). Deterministic:
+// the result depends neither on num_threads nor on rows_per_block or cache_size.
+PointCloud FuseDepthMaps(const ViewSet& views, const MapLoader& loader, const FusionOptions& options,
+                         FusionStats* stats = nullptr);
 
 }  // namespace fusion
 }  // namespace mvs2

@@ -106,7 +106,8 @@ std::pair<double, double> AccuracyInFootprints(const std::vector<FusedPoint>& po
 TEST(Fusion, ExactDepthFusesOntoTheSurfaceAndCoversIt) {
   const Scene scene = MakeScene(8);
   FusionStats stats;
-  const std::vector<FusedPoint> points = FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions(), &stats);
+  const std::vector<FusedPoint> points =
+      FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions(), &stats).ToPoints();
   ASSERT_GT(points.size(), 2000u);
   const auto [mean, worst] = AccuracyInFootprints(points);
   EXPECT_LT(mean, 0.01);
@@ -145,7 +146,7 @@ TEST(Fusion, ExactDepthFusesOntoTheSurfaceAndCoversIt) {
 
 TEST(Fusion, PointsCarryColourNormalAndVisibility) {
   const Scene scene = MakeScene(8);
-  const std::vector<FusedPoint> points = FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions());
+  const std::vector<FusedPoint> points = FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions()).ToPoints();
   ASSERT_FALSE(points.empty());
   double colour_error = 0;
   size_t pairs = 0, pairs_seen = 0;
@@ -186,8 +187,8 @@ TEST(Fusion, RandomOutliersAreRejected) {
       if (d > 0 && unit(test::Rng()) < 0.1) d = static_cast<float>(1 + 9 * unit(test::Rng()));
     }
   }
-  const std::vector<FusedPoint> clean_points = FuseDepthMaps(clean.views, LoaderFor(clean), FusionOptions());
-  const std::vector<FusedPoint> noisy_points = FuseDepthMaps(noisy.views, LoaderFor(noisy), FusionOptions());
+  const auto clean_points = FuseDepthMaps(clean.views, LoaderFor(clean), FusionOptions()).ToPoints();
+  const auto noisy_points = FuseDepthMaps(noisy.views, LoaderFor(noisy), FusionOptions()).ToPoints();
   const auto clean_accuracy = AccuracyInFootprints(clean_points);
   const auto noisy_accuracy = AccuracyInFootprints(noisy_points);
   EXPECT_LT(noisy_accuracy.first, clean_accuracy.first + 0.01);
@@ -209,7 +210,7 @@ TEST(Fusion, WrongRegionSeenByOneViewDoesNotAppear) {
       wrong.push_back(view.pose.inverse().apply(view.camera.unproject(MapPixelToImagePoint(r, c), maps.depth.at(r, c))));
     }
   ASSERT_GT(wrong.size(), 500u);
-  const std::vector<FusedPoint> points = FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions());
+  const std::vector<FusedPoint> points = FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions()).ToPoints();
   size_t near_wrong = 0;
   for (const FusedPoint& p : points) {
     if (SurfaceDistance(p.xyz.cast<double>()) < 0.02) continue;
@@ -230,15 +231,16 @@ TEST(Fusion, DeterministicAcrossThreadCountsAndCacheSizes) {
   many.rows_per_block = 7;
   many.cache_size = 2;
   FusionStats stats;
-  const auto a = FuseDepthMaps(scene.views, LoaderFor(scene), one);
-  const auto b = FuseDepthMaps(scene.views, LoaderFor(scene), many, &stats);
-  ASSERT_EQ(a.size(), b.size());
-  for (size_t i = 0; i < a.size(); ++i) {
-    ASSERT_EQ(a[i].xyz, b[i].xyz);
-    ASSERT_EQ(a[i].normal, b[i].normal);
-    ASSERT_EQ(a[i].rgb, b[i].rgb);
-    ASSERT_EQ(a[i].visibility, b[i].visibility);
-  }
+  const PointCloud a = FuseDepthMaps(scene.views, LoaderFor(scene), one);
+  const PointCloud b = FuseDepthMaps(scene.views, LoaderFor(scene), many, &stats);
+  ASSERT_GT(a.size(), 1000u);
+  a.CheckConsistent();
+  b.CheckConsistent();
+  EXPECT_EQ(a.xyz, b.xyz);
+  EXPECT_EQ(a.normal, b.normal);
+  EXPECT_EQ(a.rgb, b.rgb);
+  EXPECT_EQ(a.visibility, b.visibility);
+  EXPECT_EQ(a.visibility_offsets, b.visibility_offsets);
   // Every view needs all 6 at once here (empty neighbour lists = all views), so the cache holds 6.
   EXPECT_EQ(stats.max_cached_views, 6u);
 }
@@ -247,7 +249,7 @@ TEST(Fusion, NeighbourhoodsBoundTheMemory) {
   Scene scene = MakeScene(12);
   for (int v = 0; v < 12; ++v) scene.views[v].neighbors = {(v + 1) % 12, (v + 11) % 12, (v + 2) % 12};
   FusionStats stats;
-  const auto points = FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions(), &stats);
+  const auto points = FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions(), &stats).ToPoints();
   EXPECT_GT(points.size(), 1000u);
   EXPECT_LE(stats.max_cached_views, 4u);
   EXPECT_GT(stats.num_map_loads, 12u);
@@ -258,11 +260,11 @@ TEST(Fusion, NeighbourhoodsBoundTheMemory) {
 
 TEST(Fusion, MasksConfidenceAndBoundingBox) {
   Scene scene = MakeScene(8);
-  const auto all = FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions());
+  const auto all = FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions()).ToPoints();
   // Only the sphere's top half: z > 0.
   FusionOptions boxed;
   boxed.bounding_box = Eigen::AlignedBox3d(Eigen::Vector3d(-2, -2, 0), Eigen::Vector3d(2, 2, 2));
-  const auto top = FuseDepthMaps(scene.views, LoaderFor(scene), boxed);
+  const auto top = FuseDepthMaps(scene.views, LoaderFor(scene), boxed).ToPoints();
   ASSERT_GT(top.size(), 100u);
   EXPECT_LT(top.size(), all.size());
   for (const FusedPoint& p : top) EXPECT_GT(p.xyz.z(), 0);
@@ -278,7 +280,7 @@ TEST(Fusion, MasksConfidenceAndBoundingBox) {
   }
   FusionOptions confident;
   confident.min_confidence = 0.5f;
-  const auto some = FuseDepthMaps(scene.views, LoaderFor(scene), confident);
+  const auto some = FuseDepthMaps(scene.views, LoaderFor(scene), confident).ToPoints();
   EXPECT_GT(some.size(), 0u);
   EXPECT_LT(some.size(), all.size());
 }

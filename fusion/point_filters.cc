@@ -22,29 +22,38 @@ void PointFilterOptions::Check() const {
 
 namespace {
 
-pcl::PointCloud<pcl::PointXYZ>::Ptr ToPcl(const std::vector<FusedPoint>& points) {
+pcl::PointCloud<pcl::PointXYZ>::Ptr ToPcl(const PointCloud& points) {
   pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
   cloud->resize(points.size());
   for (size_t i = 0; i < points.size(); ++i) {
-    (*cloud)[i].x = points[i].xyz.x();
-    (*cloud)[i].y = points[i].xyz.y();
-    (*cloud)[i].z = points[i].xyz.z();
+    (*cloud)[i].x = points.xyz[i].x();
+    (*cloud)[i].y = points.xyz[i].y();
+    (*cloud)[i].z = points.xyz[i].z();
   }
   return cloud;
 }
 
-}  // namespace
-
-std::vector<FusedPoint> CropToBox(const std::vector<FusedPoint>& points, const Eigen::AlignedBox3d& box) {
-  std::vector<FusedPoint> out;
-  for (const FusedPoint& p : points) {
-    if (box.contains(p.xyz.cast<double>())) out.push_back(p);
-  }
+template <typename Indices>
+PointCloud Subset(const PointCloud& points, const Indices& kept) {
+  PointCloud out;
+  size_t entries = 0;
+  for (const auto index : kept) entries += points.NumViews(index);
+  out.Reserve(kept.size(), entries);
+  for (const auto index : kept) out.AddFrom(points, index);
   return out;
 }
 
-std::vector<FusedPoint> RemoveStatisticalOutliers(const std::vector<FusedPoint>& points, int neighbors,
-                                                  double std_ratio) {
+}  // namespace
+
+PointCloud CropToBox(const PointCloud& points, const Eigen::AlignedBox3d& box) {
+  std::vector<size_t> kept;
+  for (size_t i = 0; i < points.size(); ++i) {
+    if (box.contains(points.xyz[i].cast<double>())) kept.push_back(i);
+  }
+  return Subset(points, kept);
+}
+
+PointCloud RemoveStatisticalOutliers(const PointCloud& points, int neighbors, double std_ratio) {
   if (points.size() <= static_cast<size_t>(neighbors)) return points;
   pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor;
   sor.setInputCloud(ToPcl(points));
@@ -53,18 +62,15 @@ std::vector<FusedPoint> RemoveStatisticalOutliers(const std::vector<FusedPoint>&
   pcl::Indices kept;
   sor.filter(kept);
   std::sort(kept.begin(), kept.end());
-  std::vector<FusedPoint> out;
-  out.reserve(kept.size());
-  for (const auto index : kept) out.push_back(points[index]);
-  return out;
+  return Subset(points, kept);
 }
 
-std::vector<FusedPoint> VoxelDownsample(const std::vector<FusedPoint>& points, double voxel_size) {
+PointCloud VoxelDownsample(const PointCloud& points, double voxel_size) {
   if (points.empty()) return points;
   MVS2_CHECK(voxel_size > 0, "voxel size must be positive, got " << voxel_size);
   // PCL's voxel grid indexes voxels with 32-bit integers: refuse a grid it would silently get wrong.
   Eigen::AlignedBox3f box;
-  for (const FusedPoint& p : points) box.extend(p.xyz);
+  for (const Eigen::Vector3f& p : points.xyz) box.extend(p);
   const Eigen::Vector3f extent = box.sizes() / static_cast<float>(voxel_size);
   MVS2_CHECK((static_cast<double>(extent.x()) + 1) * (extent.y() + 1) * (extent.z() + 1) <
                  static_cast<double>(std::numeric_limits<int32_t>::max()),
@@ -86,36 +92,37 @@ std::vector<FusedPoint> VoxelDownsample(const std::vector<FusedPoint>& points, d
     int count = 0;
   };
   std::vector<Accumulator> voxels(centroids.size());
-  for (const FusedPoint& p : points) {
-    const int index = grid.getCentroidIndex(pcl::PointXYZ(p.xyz.x(), p.xyz.y(), p.xyz.z()));
+  for (size_t i = 0; i < points.size(); ++i) {
+    const Eigen::Vector3f& p = points.xyz[i];
+    const int index = grid.getCentroidIndex(pcl::PointXYZ(p.x(), p.y(), p.z()));
     MVS2_CHECK(index >= 0 && index < static_cast<int>(voxels.size()), "voxel grid lost a point at "
-                                                                          << p.xyz.transpose());
+                                                                          << p.transpose());
     Accumulator& acc = voxels[index];
-    acc.xyz += p.xyz.cast<double>();
-    acc.normal += p.normal.cast<double>();
-    acc.rgb += p.rgb.cast<double>();
-    acc.visibility.insert(acc.visibility.end(), p.visibility.begin(), p.visibility.end());
+    acc.xyz += p.cast<double>();
+    acc.normal += points.normal[i].cast<double>();
+    acc.rgb += points.rgb[i].cast<double>();
+    acc.visibility.insert(acc.visibility.end(), points.VisibilityBegin(i), points.VisibilityEnd(i));
     ++acc.count;
   }
-  std::vector<FusedPoint> out;
-  out.reserve(voxels.size());
+  PointCloud out;
+  out.Reserve(voxels.size(), points.visibility.size());
   for (Accumulator& acc : voxels) {
     if (acc.count == 0) continue;
-    FusedPoint p;
-    p.xyz = (acc.xyz / acc.count).cast<float>();
-    if (acc.normal.norm() > 0) p.normal = acc.normal.normalized().cast<float>();
-    for (int ch = 0; ch < 3; ++ch) p.rgb[ch] = static_cast<uint8_t>(std::lround(acc.rgb[ch] / acc.count));
+    const Eigen::Vector3f xyz = (acc.xyz / acc.count).cast<float>();
+    const Eigen::Vector3f normal =
+        acc.normal.norm() > 0 ? Eigen::Vector3f(acc.normal.normalized().cast<float>()) : Eigen::Vector3f::Zero();
+    Rgb8 rgb;
+    for (int ch = 0; ch < 3; ++ch) rgb[ch] = static_cast<uint8_t>(std::lround(acc.rgb[ch] / acc.count));
     std::sort(acc.visibility.begin(), acc.visibility.end());
     acc.visibility.erase(std::unique(acc.visibility.begin(), acc.visibility.end()), acc.visibility.end());
-    p.visibility = std::move(acc.visibility);
-    out.push_back(std::move(p));
+    out.Add(xyz, normal, rgb, acc.visibility.data(), acc.visibility.size());
   }
   return out;
 }
 
-std::vector<FusedPoint> FilterPoints(const std::vector<FusedPoint>& points, const PointFilterOptions& options) {
+PointCloud FilterPoints(const PointCloud& points, const PointFilterOptions& options) {
   options.Check();
-  std::vector<FusedPoint> out = points;
+  PointCloud out = points;
   if (!options.bounding_box.isEmpty()) out = CropToBox(out, options.bounding_box);
   if (options.sor_neighbors > 0) out = RemoveStatisticalOutliers(out, options.sor_neighbors, options.sor_std_ratio);
   if (options.voxel_size > 0) out = VoxelDownsample(out, options.voxel_size);

@@ -28,12 +28,11 @@ struct PointFilterOptions {
 };
 
 // Crop, then outlier removal, then down-sampling, each only when enabled.
-std::vector<FusedPoint> FilterPoints(const std::vector<FusedPoint>& points, const PointFilterOptions& options);
+PointCloud FilterPoints(const PointCloud& points, const PointFilterOptions& options);
 
-std::vector<FusedPoint> CropToBox(const std::vector<FusedPoint>& points, const Eigen::AlignedBox3d& box);
-std::vector<FusedPoint> RemoveStatisticalOutliers(const std::vector<FusedPoint>& points, int neighbors,
-                                                  double std_ratio);
-std::vector<FusedPoint> VoxelDownsample(const std::vector<FusedPoint>& points, double voxel_size);
+PointCloud CropToBox(const PointCloud& points, const Eigen::AlignedBox3d& box);
+PointCloud RemoveStatisticalOutliers(const PointCloud& points, int neighbors, double std_ratio);
+PointCloud VoxelDownsample(const PointCloud& points, double voxel_size);
 
 }  // namespace fusion
 }  // namespace mvs2

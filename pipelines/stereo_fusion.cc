@@ -146,12 +146,13 @@ StereoFusionSummary RunStereoFusion(const StereoFusionOptions& options) {
     return maps;
   };
 
-  std::vector<FusedPoint> points = fusion::FuseDepthMaps(views, loader, fusion_options, &summary.stats);
+  PointCloud points = fusion::FuseDepthMaps(views, loader, fusion_options, &summary.stats);
   summary.num_images = views.size();
   summary.num_points_before_filters = points.size();
-  for (FusedPoint& point : points) {
-    for (uint32_t& v : point.visibility) v = static_cast<uint32_t>(model_indices[v]);
-    std::sort(point.visibility.begin(), point.visibility.end());
+  // Fused-view indices to model image indices; the lists stay sorted when fusion.cfg follows the model's order.
+  for (uint32_t& v : points.visibility) v = static_cast<uint32_t>(model_indices[v]);
+  if (!std::is_sorted(model_indices.begin(), model_indices.end())) {
+    for (size_t i = 0; i < points.size(); ++i) std::sort(points.VisibilityBegin(i), points.VisibilityEnd(i));
   }
   if (options.filters.Enabled()) points = fusion::FilterPoints(points, options.filters);
   summary.num_points = points.size();
