@@ -4,17 +4,22 @@
 //   network_bench [--threads N] [--repeats R] [--views N] [--device cpu] [--large 0|1]
 //       runs every configuration, each in its own process (so each peak memory is its own), and prints a
 //       markdown table;
-//   network_bench --width W --height H --depths D [...]: one configuration, one table row.
+//   network_bench --width W --height H --depths D [...]: one configuration, one table row;
+//   network_bench --scene 1 --width W --height H --depths D --views N [--budget_gb G]: one scene row.
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <iostream>
 #include <map>
 #include <sstream>
 #include <string>
 #include <vector>
+
+#include <unistd.h>
 
 #include <torch/torch.h>
 
@@ -24,6 +29,8 @@
 #include "core/startup.h"
 #include "network/device.h"
 #include "network/model.h"
+#include "network/checkpoint.h"
+#include "network/scene_inference.h"
 #include "network/tensor_convert.h"
 
 namespace {
@@ -40,6 +47,10 @@ struct BenchOptions {
   std::string device = "cpu";
   int large = 1;         // include 1600x1200
   int width = 0, height = 0, depths = 0;  // > 0: a single configuration
+  // Scene mode (network/scene_inference.h): `views` views in a row, each the reference once with its nearest
+  // min(views - 1, 4) sources, features cached, planes chunked to the budget.
+  int scene = 0;
+  double budget_gb = 4.0;  // scene mode: memory budget (<= 0: none)
 };
 
 BenchOptions Parse(int argc, char** argv, std::string* self) {
@@ -66,6 +77,11 @@ BenchOptions Parse(int argc, char** argv, std::string* self) {
   integer("width", &options.width);
   integer("height", &options.height);
   integer("depths", &options.depths);
+  integer("scene", &options.scene);
+  if (values.count("budget_gb")) {
+    options.budget_gb = std::atof(values["budget_gb"].c_str());
+    values.erase("budget_gb");
+  }
   if (values.count("device")) {
     options.device = values["device"];
     values.erase("device");
@@ -140,6 +156,66 @@ int RunOne(const BenchOptions& options) {
   return 0;
 }
 
+// One scene through SceneInference: per reference view time (the first view's warm-up excluded), the smallest
+// plane chunk the budget allowed, the estimated and the measured peak memory.
+int RunScene(const BenchOptions& options) {
+  NetworkOptions network;
+  network.num_depths = options.depths;
+  torch::manual_seed(0);
+  MVS2Net net(network);
+  net->eval();
+  const std::string checkpoint = "/tmp/network_bench_" + std::to_string(getpid()) + ".ckpt";
+  mvs2::network::SaveCheckpoint(checkpoint, net);
+  const NetworkInput input = MakeInput(options.width, options.height, options.views, c10::Device(c10::kCPU));
+  mvs2::ViewSet views;
+  std::vector<mvs2::RgbImage> images;
+  const torch::Tensor rgb = (input.images * 255.0).to(torch::kUInt8).permute({0, 2, 3, 1}).contiguous();
+  for (int k = 0; k < options.views; ++k) {
+    mvs2::View view;
+    view.name = "view" + std::to_string(k);
+    const double f = 0.9 * options.width;
+    view.camera = mvs2::Camera::Pinhole(options.width, options.height, f, f, 0.5 * options.width, 0.5 * options.height);
+    view.pose = mvs2::Pose::LookAt(Eigen::Vector3d(0.3 * (k - 0.5 * (options.views - 1)), 0.05 * k, 0.0),
+                                   Eigen::Vector3d(0, 0, 5), Eigen::Vector3d(0, -1, 0));
+    view.depth_min = 2.0;
+    view.depth_max = 10.0;
+    for (int d = 1; d < options.views; ++d) {
+      if (k - d >= 0) view.neighbors.push_back(k - d);
+      if (k + d < options.views) view.neighbors.push_back(k + d);
+    }
+    views.Add(view);
+    mvs2::RgbImage image(options.width, options.height);
+    std::memcpy(image.data().data(), rgb[k].data_ptr<uint8_t>(), image.data().size());
+    images.push_back(std::move(image));
+  }
+  mvs2::network::SceneInferenceOptions scene;
+  scene.checkpoint_path = checkpoint;
+  scene.device = options.device;
+  scene.num_threads = options.threads;
+  scene.num_views = std::min(options.views - 1, 4);
+  scene.memory_budget_gb = options.budget_gb;
+  scene.verbose = false;
+  mvs2::network::SceneInference inference(scene);
+  std::remove(checkpoint.c_str());
+  std::vector<double> seconds;
+  std::vector<int> all;
+  for (int k = 0; k < options.views; ++k) all.push_back(k);
+  inference.PredictRaw(views, all, [&](int v) { return images[v]; },
+                       [&](int, mvs2::network::RawViewDepth&& r) { seconds.push_back(r.seconds); });
+  double timed = 0.0;
+  for (size_t k = 1; k < seconds.size(); ++k) timed += seconds[k];
+  const int S = scene.num_views;
+  const int chunk = inference.stats().min_plane_chunk;
+  const mvs2::network::SceneInferenceStats& stats = inference.stats();
+  const double n = static_cast<double>(options.views);
+  std::printf("| %dx%d | %d | %d views, %d sources | %d | %.1f | %.3f | %.3f | %.3f | %.3f | %d | %.0f | %.0f |\n",
+              options.width, options.height, options.depths, options.views, S, options.threads, options.budget_gb,
+              timed / std::max<size_t>(1, seconds.size() - 1), stats.features_s / n, stats.warping_s / n,
+              stats.regularization_s / n, chunk,
+              inference.EstimateReferenceBytes(options.width, options.height, S, chunk) / 1048576.0, PeakRssMiB());
+  return 0;
+}
+
 int RunAll(const BenchOptions& options, const std::string& self) {
   const NetworkOptions defaults;
   std::printf("Default preset (network/network_options.h): F = %d matching channels, U-Net %d-%d-%d-%d, "
@@ -167,6 +243,26 @@ int RunAll(const BenchOptions& options, const std::string& self) {
     }
     std::fflush(stdout);
   }
+  std::printf("\nScene inference (network/scene_inference.h): every view the reference once, features cached, planes "
+              "chunked to the memory budget; per view = mean over the references after the first.\n\n"
+              "| image | D | scene | threads | budget (GB) | per view (s) | features (s) | warping + cost (s) "
+              "| regularisation (s) | planes per chunk | estimated peak (MiB) | peak RSS (MiB) |\n"
+              "|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  std::fflush(stdout);
+  std::vector<std::vector<int>> scenes = {{640, 480, 64, 5}};
+  if (options.large) scenes.push_back({1600, 1200, 64, 3});
+  for (const auto& c : scenes) {
+    std::ostringstream command;
+    command << "'" << self << "' --scene 1 --width " << c[0] << " --height " << c[1] << " --depths " << c[2]
+            << " --views " << c[3] << " --threads " << options.threads << " --budget_gb " << options.budget_gb
+            << " --device " << options.device;
+    const int rc = std::system(command.str().c_str());
+    if (rc != 0) {
+      std::printf("| %dx%d | %d | failed with status %d |\n", c[0], c[1], c[2], rc);
+      status = 1;
+    }
+    std::fflush(stdout);
+  }
   return status;
 }
 
@@ -180,7 +276,7 @@ int main(int argc, char** argv) {
     if (options.width > 0 || options.height > 0 || options.depths > 0) {
       MVS2_CHECK(options.width > 0 && options.height > 0 && options.depths >= 2,
                  "network_bench: --width, --height and --depths go together");
-      return RunOne(options);
+      return options.scene ? RunScene(options) : RunOne(options);
     }
     return RunAll(options, self);
   } catch (const std::exception& e) {

@@ -10,6 +10,8 @@
 #include <torch/nn/modules/conv.h>
 #include <torch/nn/pimpl.h>
 
+#include <vector>
+
 #include "network/network_options.h"
 
 namespace mvs2 {
@@ -178,12 +180,41 @@ struct StageTimings {
   double refinement_s = 0.0;      // SPN and upsampling
 };
 
+// One reference view and its sources, with features from MVS2NetImpl::ExtractFeatures (scene inference caches
+// them per view, so a view's features serve every reference that uses it).
+struct ReferenceInput {
+  Features ref;                            // batch 1: the reference's features (padded feature size h x w)
+  std::vector<torch::Tensor> src_matching;  // matching features of the sources, each (S_k, F, h_k, w_k); the
+                                            // sizes may differ between entries (images of different sizes)
+  torch::Tensor K_ref;                     // (3, 3) intrinsics at the reference input size H x W
+  torch::Tensor K_src;                     // (S, 3, 3) at each source's input size, S = sum of S_k
+  torch::Tensor world_to_ref;              // (4, 4)
+  torch::Tensor world_to_src;              // (S, 4, 4)
+  torch::Tensor depth_min, depth_max;      // (1,) the reference's depth range
+  int64_t height = 0, width = 0;           // H x W: the reference image before padding
+};
+
+struct ReferenceOutput {
+  torch::Tensor depth;          // (1, 1, H, W)
+  torch::Tensor confidence;     // (1, 1, H, W)
+  torch::Tensor coarse_depth;   // (1, 1, h, w)
+  torch::Tensor refined_depth;  // (1, 1, h, w)
+};
+
 // The symmetric network: a group of N views gives N depth maps, every view the reference once with the same
 // weights; features are computed once per view and reused by every reference.
 class MVS2NetImpl : public torch::nn::Module {
  public:
   explicit MVS2NetImpl(const NetworkOptions& options);
   NetworkOutput forward(const NetworkInput& input, StageTimings* timings = nullptr);
+
+  // Features of images (N, 3, H, W) in [0, 1], padded (bottom/right, replicate) to kNetworkStride inside.
+  Features ExtractFeatures(const torch::Tensor& images, StageTimings* timings = nullptr);
+  // Depth of one reference from cached features. plane_chunk > 0 warps and aggregates that many planes at a
+  // time into the cost volume (bounded memory for large images; the result equals the unchunked one, the
+  // 3D U-Net still sees all D planes); 0 = all planes at once.
+  ReferenceOutput ForwardReference(const ReferenceInput& input, int64_t plane_chunk = 0,
+                                   StageTimings* timings = nullptr);
 
   const NetworkOptions& options() const { return options_; }
 

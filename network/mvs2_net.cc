@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <chrono>
 
 #include <torch/types.h>
@@ -93,74 +94,146 @@ MVS2NetImpl::MVS2NetImpl(const NetworkOptions& options) : options_(options) {
   }
 }
 
+Features MVS2NetImpl::ExtractFeatures(const torch::Tensor& images, StageTimings* timings) {
+  MVS2_CHECK(images.defined() && images.dim() == 4 && images.size(1) == 3,
+             "ExtractFeatures: images must be (N, 3, H, W), got " << (images.defined() ? images.sizes()
+                                                                                      : c10::IntArrayRef{}));
+  StageClock clock(Field(timings, &StageTimings::features_s));
+  const int64_t H = images.size(2), W = images.size(3), r = kNetworkStride;
+  const int64_t Hp = (H + r - 1) / r * r, Wp = (W + r - 1) / r * r;
+  // Padding at the bottom and right keeps the intrinsics as they are.
+  torch::Tensor padded = images;
+  if (Hp != H || Wp != W) padded = F::pad(images, F::PadFuncOptions({0, Wp - W, 0, Hp - H}).mode(torch::kReplicate));
+  return features_->forward(NormaliseImages(padded));
+}
+
+ReferenceOutput MVS2NetImpl::ForwardReference(const ReferenceInput& input, int64_t plane_chunk,
+                                              StageTimings* timings) {
+  MVS2_CHECK(input.ref.matching.defined() && input.ref.matching.size(0) == 1,
+             "ForwardReference: the reference features must have batch 1");
+  MVS2_CHECK(!input.src_matching.empty(), "ForwardReference: a reference needs at least one source");
+  const int64_t H = input.height, W = input.width, r = kNetworkStride;
+  const int64_t Hp = (H + r - 1) / r * r, Wp = (W + r - 1) / r * r;
+  const int64_t h = Hp / r, w = Wp / r;
+  MVS2_CHECK(input.ref.matching.size(2) == h && input.ref.matching.size(3) == w,
+             "ForwardReference: reference features " << input.ref.matching.sizes() << " do not match the image size "
+                                                      << W << "x" << H);
+  int64_t S = 0;
+  for (const torch::Tensor& m : input.src_matching) S += m.size(0);
+  MVS2_CHECK(input.K_src.size(0) == S && input.world_to_src.size(0) == S,
+             "ForwardReference: " << S << " source feature maps, K_src " << input.K_src.sizes() << ", world_to_src "
+                                  << input.world_to_src.sizes());
+  const bool inverse = options_.inverse_depth;
+  const int64_t D = options_.num_depths;
+  const torch::Tensor ref_matching = input.ref.matching[0];
+
+  torch::Tensor cost;
+  {
+    StageClock clock(Field(timings, &StageTimings::warping_s));
+    const torch::Tensor K_ref = ScaleIntrinsics(input.K_ref, 1.0 / r, 1.0 / r);
+    const torch::Tensor K_src = ScaleIntrinsics(input.K_src, 1.0 / r, 1.0 / r);
+    torch::Tensor R, t;
+    RelativePoses(input.world_to_ref, input.world_to_src, &R, &t);
+    const torch::Tensor planes = PlaneDepths(input.depth_min, input.depth_max, D, inverse)[0];
+    // All sources warped onto planes [d0, d1) of the reference, (S, F, d1 - d0, h, w), one grid_sample per
+    // entry of src_matching.
+    auto warp = [&](int64_t d0, int64_t d1, torch::Tensor* warped, torch::Tensor* valid) {
+      std::vector<torch::Tensor> warped_parts, valid_parts;
+      int64_t first = 0;
+      for (const torch::Tensor& m : input.src_matching) {
+        const int64_t n = m.size(0);
+        torch::Tensor wp, vp;
+        WarpOntoPlanes(m, K_ref, K_src.slice(0, first, first + n), R.slice(0, first, first + n),
+                       t.slice(0, first, first + n), planes.slice(0, d0, d1), h, w, &wp, &vp);
+        warped_parts.push_back(wp);
+        valid_parts.push_back(vp);
+        first += n;
+      }
+      *warped = warped_parts.size() == 1 ? warped_parts[0] : torch::cat(warped_parts, 0);
+      *valid = valid_parts.size() == 1 ? valid_parts[0] : torch::cat(valid_parts, 0);
+    };
+    if (plane_chunk <= 0 || plane_chunk >= D) {
+      torch::Tensor warped, valid;
+      warp(0, D, &warped, &valid);
+      cost = BuildCostVolume(ref_matching, warped, valid);
+    } else {
+      // Every voxel of the variance volume depends on its own plane only, so chunks fill it exactly.
+      cost = torch::empty({1, ref_matching.size(0) + 1, D, h, w}, ref_matching.options());
+      for (int64_t d0 = 0; d0 < D; d0 += plane_chunk) {
+        const int64_t d1 = std::min(D, d0 + plane_chunk);
+        torch::Tensor warped, valid;
+        warp(d0, d1, &warped, &valid);
+        cost.slice(2, d0, d1).copy_(BuildCostVolume(ref_matching, warped, valid));
+      }
+    }
+  }
+  torch::Tensor s0, confidence;
+  {
+    StageClock clock(Field(timings, &StageTimings::regularization_s));
+    const torch::Tensor logits = regularizer_->forward(cost, input.ref.matching);
+    cost = torch::Tensor();
+    const torch::Tensor prob = torch::softmax(logits, 1);  // (1, D, h, w)
+    s0 = SoftArgmin(prob);
+    confidence = ProbabilityMassAround(prob, s0);
+  }
+  ReferenceOutput output;
+  {
+    StageClock clock(Field(timings, &StageTimings::refinement_s));
+    const torch::Tensor& guidance = input.ref.guidance;
+    const torch::Tensor s1 = spn_ ? spn_->forward(s0, confidence, guidance) : s0;
+    torch::Tensor s_full;
+    if (upsampler_) {
+      s_full = upsampler_->forward(s1, guidance, input.ref.fine);
+    } else {
+      s_full = F::interpolate(s1, F::InterpolateFuncOptions()
+                                      .size(std::vector<int64_t>{Hp, Wp})
+                                      .mode(torch::kBilinear)
+                                      .align_corners(false));
+    }
+    const torch::Tensor conf_full = F::interpolate(confidence, F::InterpolateFuncOptions()
+                                                                   .size(std::vector<int64_t>{Hp, Wp})
+                                                                   .mode(torch::kBilinear)
+                                                                   .align_corners(false));
+    const torch::Tensor& lo = input.depth_min;
+    const torch::Tensor& hi = input.depth_max;
+    output.depth = ToDepth(s_full, lo, hi, inverse).slice(2, 0, H).slice(3, 0, W);
+    output.confidence = conf_full.slice(2, 0, H).slice(3, 0, W);
+    output.coarse_depth = ToDepth(s0, lo, hi, inverse);
+    output.refined_depth = ToDepth(s1, lo, hi, inverse);
+  }
+  return output;
+}
+
 NetworkOutput MVS2NetImpl::forward(const NetworkInput& input, StageTimings* timings) {
   CheckNetworkInput(input);
   const int64_t N = input.images.size(0), H = input.images.size(2), W = input.images.size(3);
-  const int64_t r = kNetworkStride;
-  const int64_t Hp = (H + r - 1) / r * r, Wp = (W + r - 1) / r * r;
-  const int64_t h = Hp / r, w = Wp / r;
-  const bool inverse = options_.inverse_depth;
-
-  Features features;
-  {
-    StageClock clock(Field(timings, &StageTimings::features_s));
-    // Padding at the bottom and right keeps the intrinsics as they are.
-    torch::Tensor images = input.images;
-    if (Hp != H || Wp != W) images = F::pad(images, F::PadFuncOptions({0, Wp - W, 0, Hp - H}).mode(torch::kReplicate));
-    features = features_->forward(NormaliseImages(images));
-  }
-  const torch::Tensor K_features = ScaleIntrinsics(input.K, 1.0 / r, 1.0 / r);
+  const Features features = ExtractFeatures(input.images, timings);
 
   std::vector<torch::Tensor> depths, confidences, coarse, refined;
   for (int64_t i = 0; i < N; ++i) {
-    torch::Tensor cost;
-    {
-      StageClock clock(Field(timings, &StageTimings::warping_s));
-      std::vector<int64_t> others;
-      for (int64_t j = 0; j < N; ++j)
-        if (j != i) others.push_back(j);
-      const torch::Tensor src = torch::tensor(others, torch::TensorOptions().dtype(torch::kLong).device(input.K.device()));
-      torch::Tensor R, t, warped, valid;
-      RelativePoses(input.world_to_cam[i], input.world_to_cam.index_select(0, src), &R, &t);
-      const torch::Tensor planes =
-          PlaneDepths(input.depth_min.slice(0, i, i + 1), input.depth_max.slice(0, i, i + 1), options_.num_depths,
-                      inverse)[0];
-      WarpOntoPlanes(features.matching.index_select(0, src), K_features[i], K_features.index_select(0, src), R, t,
-                     planes, h, w, &warped, &valid);
-      cost = BuildCostVolume(features.matching[i], warped, valid);
-    }
-    torch::Tensor s0, confidence;
-    {
-      StageClock clock(Field(timings, &StageTimings::regularization_s));
-      const torch::Tensor logits = regularizer_->forward(cost, features.matching.slice(0, i, i + 1));
-      const torch::Tensor prob = torch::softmax(logits, 1);  // (1, D, h, w)
-      cost = torch::Tensor();
-      s0 = SoftArgmin(prob);
-      confidence = ProbabilityMassAround(prob, s0);
-    }
-    {
-      StageClock clock(Field(timings, &StageTimings::refinement_s));
-      const torch::Tensor guidance = features.guidance.slice(0, i, i + 1);
-      const torch::Tensor s1 = spn_ ? spn_->forward(s0, confidence, guidance) : s0;
-      torch::Tensor s_full;
-      if (upsampler_) {
-        s_full = upsampler_->forward(s1, guidance, features.fine.slice(0, i, i + 1));
-      } else {
-        s_full = F::interpolate(s1, F::InterpolateFuncOptions()
-                                        .size(std::vector<int64_t>{Hp, Wp})
-                                        .mode(torch::kBilinear)
-                                        .align_corners(false));
-      }
-      const torch::Tensor conf_full = F::interpolate(confidence, F::InterpolateFuncOptions()
-                                                                     .size(std::vector<int64_t>{Hp, Wp})
-                                                                     .mode(torch::kBilinear)
-                                                                     .align_corners(false));
-      const torch::Tensor lo = input.depth_min.slice(0, i, i + 1), hi = input.depth_max.slice(0, i, i + 1);
-      depths.push_back(ToDepth(s_full, lo, hi, inverse).slice(2, 0, H).slice(3, 0, W));
-      confidences.push_back(conf_full.slice(2, 0, H).slice(3, 0, W));
-      coarse.push_back(ToDepth(s0, lo, hi, inverse));
-      refined.push_back(ToDepth(s1, lo, hi, inverse));
-    }
+    std::vector<int64_t> others;
+    for (int64_t j = 0; j < N; ++j)
+      if (j != i) others.push_back(j);
+    const torch::Tensor src =
+        torch::tensor(others, torch::TensorOptions().dtype(torch::kLong).device(input.K.device()));
+    ReferenceInput reference;
+    reference.ref.matching = features.matching.slice(0, i, i + 1);
+    reference.ref.guidance = features.guidance.slice(0, i, i + 1);
+    reference.ref.fine = features.fine.slice(0, i, i + 1);
+    reference.src_matching = {features.matching.index_select(0, src)};
+    reference.K_ref = input.K[i];
+    reference.K_src = input.K.index_select(0, src);
+    reference.world_to_ref = input.world_to_cam[i];
+    reference.world_to_src = input.world_to_cam.index_select(0, src);
+    reference.depth_min = input.depth_min.slice(0, i, i + 1);
+    reference.depth_max = input.depth_max.slice(0, i, i + 1);
+    reference.height = H;
+    reference.width = W;
+    const ReferenceOutput out = ForwardReference(reference, 0, timings);
+    depths.push_back(out.depth);
+    confidences.push_back(out.confidence);
+    coarse.push_back(out.coarse_depth);
+    refined.push_back(out.refined_depth);
   }
   NetworkOutput output;
   output.depth = torch::cat(depths, 0);
