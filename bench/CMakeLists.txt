@@ -11,3 +11,9 @@ add_executable(fusion_bench fusion_bench.cc)
 target_link_libraries(fusion_bench PRIVATE mvs2_pipelines Boost::program_options)
 mvs2_target_warnings(fusion_bench)
 add_dependencies(fusion_bench mvs2)
+
+# bench/depth_bench: the trained network against the untrained one and the plane sweep on rendered scenes,
+# with the adaptation curve (issue 7); scripts: bench/run_depth_bench.sh.
+add_executable(depth_bench depth_bench.cc)
+target_link_libraries(depth_bench PRIVATE mvs2_pipelines mvs2_network Boost::program_options)
+mvs2_target_warnings(depth_bench)

@@ -102,4 +102,10 @@ void CreateDirectories(const std::string& path) {
   MVS2_CHECK(!ec && fs::is_directory(path), path << ": cannot create folder: " << ec.message());
 }
 
+std::string ExecutableDir() {
+  std::error_code error;
+  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", error);
+  return error ? std::string() : exe.parent_path().string();
+}
+
 }  // namespace mvs2

@@ -27,6 +27,9 @@ std::string ReadFile(const std::string& path);
 // Creates the folder and its parents; throws naming it on failure.
 void CreateDirectories(const std::string& path);
 
+// The folder of the running executable (from /proc/self/exe); empty when it cannot be read.
+std::string ExecutableDir();
+
 // The temporary name used for `path`: same folder, ".NAME.tmp-PID-N.EXT".
 std::string TemporaryPathFor(const std::string& path);
 

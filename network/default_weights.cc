@@ -1,12 +1,11 @@
 #include "network/default_weights.h"
 
-#include <unistd.h>
-
 #include <cstdlib>
 #include <filesystem>
 #include <sstream>
 
 #include "core/error.h"
+#include "core/file_io.h"
 
 #ifndef MVS2_DEFAULT_WEIGHTS_SOURCE
 #define MVS2_DEFAULT_WEIGHTS_SOURCE ""
@@ -16,16 +15,6 @@ namespace fs = std::filesystem;
 
 namespace mvs2 {
 namespace network {
-namespace {
-
-std::string ExecutableDir() {
-  std::error_code error;
-  const fs::path exe = fs::read_symlink("/proc/self/exe", error);
-  return error ? std::string() : exe.parent_path().string();
-}
-
-}  // namespace
-
 std::vector<std::string> DefaultWeightsCandidates() {
   const char* env = std::getenv("MVS2_WEIGHTS");
   if (env != nullptr && *env != '\0') return {env};

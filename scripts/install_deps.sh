@@ -19,6 +19,8 @@ PACKAGES=(
   libpcl-dev
   # benchmarks: peak memory of the programs they compare (GNU time)
   time
+  # pipeline report test: loads report.html in headless Chromium
+  chromium
 )
 
 missing=()
