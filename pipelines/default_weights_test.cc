@@ -29,8 +29,8 @@ namespace {
 // models of the default architecture 0.598-0.599 (seeds 1-6), the best constant depth per view chosen with
 // the ground truth 0.31, the plane sweep of network/plane_sweep.h 0.11. The partially trained default weights
 // of that day (iterations 313, 497, 955, 1108 of scripts/train_default.sh's 30000) gave 0.60, 0.61, 0.57, 0.55,
-// close to an untrained model's: nearly constant depth (std 0.35 against the ground truth's 3.5 at 497). The
-// threshold asks for depth no constant can give, with a factor 2.4 to the untrained models; a model that
+// close to an untrained model's: nearly constant depth (std 0.35 against the ground truth's 3.5 at 497); the
+// run then left that plateau between iterations 1100 and 1550 (0.112 at about 1550). The threshold asks for depth no constant can give, with a factor 2.4 to the untrained models; a model that
 // beats the plane sweep, as issue 7 asks of the shipped one, passes with a factor 2.
 constexpr double kAbsRelThreshold = 0.25;
 
@@ -40,7 +40,8 @@ std::string WeightsOrFail() {
     return network::DefaultWeightsPath();
   } catch (const Error& e) {
     ADD_FAILURE() << e.what()
-                  << "\nThe default weights are produced by scripts/train_default.sh (about 12 h on 2 CPU cores; "
+                  << "\nThe default weights are produced by scripts/train_default.sh "
+                  << "(the shipped ones took about 1 h 15 min on 2 CPU cores; "
                   << "see docs/training/README.md), or set MVS2_WEIGHTS to a trained checkpoint.";
     return "";
   }
@@ -79,10 +80,7 @@ eval::DepthMetrics DepthError(const std::string& dir, const std::string& weights
   return eval::EvaluateDepth(dir, dir, eval_options).overall;
 }
 
-// DISABLED while the shipped weights fail it: the short CPU training of this session left them near an
-// untrained model (Abs Rel 0.55 against 0.60; docs/training/mvs2_default.md). CTest lists it as "Not Run
-// (Disabled)" in every run; drop the prefix once retrained weights pass it (issue 7).
-TEST(DefaultWeightsTest, DISABLED_LoadsStrictlyAndBeatsAnUntrainedModel) {
+TEST(DefaultWeightsTest, LoadsStrictlyAndBeatsAnUntrainedModel) {
   const std::string weights = WeightsOrFail();
   if (weights.empty()) return;
 
