@@ -38,9 +38,13 @@ class PatchMatchStereoTest : public ::testing::Test {
     options.verbose = false;
     const synth::SynthResult scene = synth::RenderScene(options);
     synth::WriteSynthScene(scene, SynthDir());
-    torch::manual_seed(5);
+    SaveSmallCheckpoint(Checkpoint(), /*num_depths=*/8, /*seed=*/5);
+  }
+  // An untrained network of the default architecture's shape at a small size.
+  static void SaveSmallCheckpoint(const std::string& path, int num_depths, int seed) {
+    torch::manual_seed(seed);
     network::NetworkOptions net;
-    net.num_depths = 8;
+    net.num_depths = num_depths;
     net.base_channels = 2;
     net.feature_channels = 4;
     net.guidance_channels = 4;
@@ -48,7 +52,7 @@ class PatchMatchStereoTest : public ::testing::Test {
     net.spn_iterations = 2;
     network::MVS2Net model(net);
     model->eval();
-    network::SaveCheckpoint(Checkpoint(), model);
+    network::SaveCheckpoint(path, model);
   }
   static void TearDownTestSuite() { delete dir_; }
   static std::string SynthDir() { return dir_->path() + "/scene"; }
@@ -181,18 +185,8 @@ TEST_F(PatchMatchStereoTest, MaxImageSizeAndPhotometricOnly) {
 TEST_F(PatchMatchStereoTest, AdaptItersFineTunesACopyAndARerunReusesIt) {
   const std::string ws = MakeWorkspace("adapt");
   // Training needs the U-Net's coarsest level to hold 2 planes: D = 16 (the shared checkpoint has 8).
-  torch::manual_seed(6);
-  network::NetworkOptions net;
-  net.num_depths = 16;
-  net.base_channels = 2;
-  net.feature_channels = 4;
-  net.guidance_channels = 4;
-  net.regularizer_channels = 2;
-  net.spn_iterations = 2;
-  network::MVS2Net model(net);
-  model->eval();
   const std::string weights = dir_->path() + "/adapt16.ckpt";
-  network::SaveCheckpoint(weights, model);
+  SaveSmallCheckpoint(weights, /*num_depths=*/16, /*seed=*/6);
   const std::string original = ReadFile(weights);
 
   PatchMatchStereoOptions options = Options(ws);
