@@ -31,6 +31,7 @@
 #include "colmap_plugin/sparse_model.h"
 #include "colmap_plugin/view_selection.h"
 #include "core/error.h"
+#include "bench/bench_docs.h"
 #include "core/file_io.h"
 #include "core/startup.h"
 #include "network/adaptation.h"
@@ -172,19 +173,6 @@ std::vector<int> ParseIntList(const std::string& text, const std::string& what) 
     values.push_back(value);
   }
   return values;
-}
-
-void ReplaceSection(const std::string& docs, const std::string& heading, const std::string& section) {
-  std::string text = fs::exists(docs) ? ReadFile(docs) : "# Benchmarks\n\n";
-  const size_t begin = text.find(heading);
-  if (begin == std::string::npos) {
-    if (!text.empty() && text.back() != '\n') text += "\n";
-    text += "\n" + section;
-  } else {
-    const size_t end = text.find("\n## ", begin + heading.size());
-    text.replace(begin, end == std::string::npos ? std::string::npos : end + 1 - begin, section);
-  }
-  WriteTextFileAtomic(docs, text);
 }
 
 std::string MetricCells(const Score& s) {
@@ -378,7 +366,7 @@ int Main(int argc, char** argv) {
   section << "\n";
   std::cout << "\n" << section.str();
   if (!docs.empty()) {
-    ReplaceSection(docs, heading, section.str());
+    bench::ReplaceSection(docs, heading, section.str());
     std::cout << "wrote " << docs << std::endl;
   }
   return 0;

@@ -23,6 +23,7 @@
 
 #include "colmap_plugin/colmap_runner.h"
 #include "core/error.h"
+#include "bench/bench_docs.h"
 #include "core/file_io.h"
 #include "core/startup.h"
 #include "pipelines/eval_cloud.h"
@@ -215,16 +216,7 @@ int Main(int argc, char** argv) {
           << " MB.\n\n";
   std::cout << "\n" << section.str();
   if (!docs.empty()) {
-    std::string text = fs::exists(docs) ? ReadFile(docs) : "# Benchmarks\n\n";
-    const std::string heading = "## Fusion: mvs2 stereo_fusion against colmap stereo_fusion";
-    const size_t begin = text.find(heading);
-    if (begin == std::string::npos) {
-      text += "\n" + section.str();
-    } else {
-      const size_t end = text.find("\n## ", begin + heading.size());
-      text.replace(begin, end == std::string::npos ? std::string::npos : end + 1 - begin, section.str());
-    }
-    WriteTextFileAtomic(docs, text);
+    bench::ReplaceSection(docs, "## Fusion: mvs2 stereo_fusion against colmap stereo_fusion", section.str());
     std::cout << "wrote " << docs << std::endl;
   }
   return 0;

@@ -76,13 +76,13 @@ const char* const kAllStages[] = {"check", "sfm", "undistort", "align", "depth",
 
 constexpr double kGb = 1024.0 * 1024.0 * 1024.0;
 
-std::string ReadBinary(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  MVS2_CHECK(in.is_open(), path << ": cannot open: " << std::strerror(errno));
-  std::ostringstream data;
-  data << in.rdbuf();
-  MVS2_CHECK(!in.bad(), path << ": read error: " << std::strerror(errno));
-  return data.str();
+// Fingerprint of a sparse model folder: every file's name and bytes (stage records of --sparse and --align_to).
+std::string ModelHash(const std::string& model) {
+  uint64_t hash = Fnv1a64("mvs2-model-v1");
+  for (const auto& entry : fs::directory_iterator(model)) {
+    if (entry.is_regular_file()) hash = Fnv1a64(entry.path().filename().string() + ReadFile(entry.path().string()), hash);
+  }
+  return HexDigest(hash);
 }
 
 std::string Join(const std::vector<std::string>& items, const std::string& sep, size_t max_items = 0) {
@@ -369,7 +369,7 @@ void Pipeline::CheckOptions() {
   settings_.weights = o.weights.empty() ? network::DefaultWeightsPath() : o.weights;
   MVS2_CHECK(fs::is_regular_file(settings_.weights),
              "--weights " << settings_.weights << ": the network weights file does not exist");
-  settings_.weights_hash = HexDigest(Fnv1a64(ReadBinary(settings_.weights)));
+  settings_.weights_hash = HexDigest(Fnv1a64(ReadFile(settings_.weights)));
   if (!o.sparse_path.empty()) {
     MVS2_CHECK(fs::is_directory(o.sparse_path), "--sparse " << o.sparse_path << ": the model folder does not exist");
   }
@@ -393,7 +393,7 @@ std::string Pipeline::FingerprintPhotos(std::vector<std::string>* images, std::v
   uint64_t hash = Fnv1a64("mvs2-photos-v1");
   for (const std::string& name : *images) {
     hash = Fnv1a64(name + '\n', hash);
-    hash = Fnv1a64(ReadBinary((fs::path(dir) / name).string()), hash);
+    hash = Fnv1a64(ReadFile((fs::path(dir) / name).string()), hash);
   }
   return HexDigest(hash);
 }
@@ -435,7 +435,7 @@ void Pipeline::CheckImages(StageRecord* record) {
   Progress progress("reading images", images_.size());
   for (const std::string& name : images_) {
     const std::string path = (fs::path(dir) / name).string();
-    const std::string bytes = ReadBinary(path);
+    const std::string bytes = ReadFile(path);
     std::string ext = fs::path(name).extension().string();
     std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
     std::string why;
@@ -800,13 +800,9 @@ PipelineSummary Pipeline::Run() {
                       [this, needed]() { return needed(2.0 * image_bytes_ / kGb + 0.2); }});
   } else {
     const std::string model = colmap::ResolveSparseModelPath(options_.sparse_path);
-    uint64_t hash = Fnv1a64("mvs2-model-v1");
-    for (const auto& entry : fs::directory_iterator(model)) {
-      if (entry.is_regular_file()) hash = Fnv1a64(entry.path().filename().string() + ReadBinary(entry.path().string()), hash);
-    }
     stages.push_back({"undistort", "undistortion of the given model (colmap)",
                       {{"sparse", fs::absolute(model).string()},
-                       {"model_hash", HexDigest(hash)},
+                       {"model_hash", ModelHash(model)},
                        {"max_image_size", std::to_string(p.max_image_size)}},
                       [this](StageRecord* r) { RunUndistortStage(r); },
                       [this](const StageRecord& r) { RestoreRegistration(r); },
@@ -814,12 +810,7 @@ PipelineSummary Pipeline::Run() {
   }
   std::string reference_hash;
   if (!options_.align_to.empty()) {
-    uint64_t hash = Fnv1a64("mvs2-model-v1");
-    const std::string model = colmap::ResolveSparseModelPath(options_.align_to);
-    for (const auto& entry : fs::directory_iterator(model)) {
-      if (entry.is_regular_file()) hash = Fnv1a64(entry.path().filename().string() + ReadBinary(entry.path().string()), hash);
-    }
-    reference_hash = HexDigest(hash);
+    reference_hash = ModelHash(colmap::ResolveSparseModelPath(options_.align_to));
   }
   stages.push_back({"align", options_.align_to.empty() ? "the SfM frame" : "alignment to " + options_.align_to,
                     {{"align_to", options_.align_to.empty() ? "" : fs::absolute(options_.align_to).string()},
