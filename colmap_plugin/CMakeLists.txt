@@ -1,5 +1,8 @@
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgcodecs imgproc)
 find_package(Ceres REQUIRED)
+# Image files through the codec libraries themselves (image_codecs.h): OpenCV's imgcodecs loads ~130 libraries.
+find_package(PNG REQUIRED)
+find_package(JPEG REQUIRED)
+find_package(TIFF REQUIRED)
 
 mvs2_library(mvs2_colmap_plugin
   SOURCES
@@ -7,12 +10,13 @@ mvs2_library(mvs2_colmap_plugin
     colmap_runner.cc
     dense_io.cc
     depth_range.cc
+    image_codecs.cc
     model_stats.cc
+    ply_io.cc
     sparse_model.cc
     view_selection.cc
   PUBLIC_LIBS mvs2_core
-  PRIVATE_LIBS ${OpenCV_LIBS} Ceres::ceres)
-target_include_directories(mvs2_colmap_plugin SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+  PRIVATE_LIBS Ceres::ceres PNG::PNG JPEG::JPEG TIFF::TIFF)
 
 if(MVS2_BUILD_TESTS)
   mvs2_test(colmap_plugin_test
@@ -26,6 +30,13 @@ if(MVS2_BUILD_TESTS)
       testing.cc
       view_selection_test.cc
     LIBS mvs2_colmap_plugin)
+  # OpenCV's imgcodecs is the reference decoder and encoder of these tests; PLY reader tests beside them.
+  find_package(OpenCV 4 REQUIRED COMPONENTS core imgcodecs)
+  mvs2_test(image_codecs_test
+    SOURCES
+      image_codecs_test.cc
+    LIBS mvs2_colmap_plugin opencv_core opencv_imgcodecs PNG::PNG)
+  target_include_directories(image_codecs_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 endif()
 
 if(MVS2_BUILD_TESTS)

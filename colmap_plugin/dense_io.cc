@@ -9,10 +9,8 @@
 #include <fstream>
 #include <sstream>
 
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
-
 #include "colmap_plugin/binary_io.h"
+#include "colmap_plugin/image_codecs.h"
 #include "core/error.h"
 #include "core/file_io.h"
 
@@ -418,36 +416,16 @@ std::vector<std::string> ListImages(const std::string& images_dir) {
   return names;
 }
 
-RgbImage ReadImage(const std::string& path) {
-  MVS2_CHECK(fs::is_regular_file(path), path << ": image file does not exist");
-  const cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
-  MVS2_CHECK(!bgr.empty(), path << ": OpenCV cannot decode this image");
-  RgbImage image(bgr.cols, bgr.rows);
-  cv::Mat rgb(bgr.rows, bgr.cols, CV_8UC3, image.data().data());  // converted straight into the image
-  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
-  return image;
-}
+RgbImage ReadImage(const std::string& path) { return ReadRgbImageFile(path); }
 
-void WriteImage(const std::string& path, const RgbImage& image) {
-  MVS2_CHECK(!image.empty(), path << ": refusing to write an empty image");
-  cv::Mat rgb(image.height(), image.width(), CV_8UC3, const_cast<uint8_t*>(image.data().data()));
-  cv::Mat bgr;
-  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
-  WriteFileAtomicPath(path, [&](const std::string& tmp) {
-    MVS2_CHECK(cv::imwrite(tmp, bgr), path << ": OpenCV cannot write this image (unknown extension?)");
-  });
-}
+void WriteImage(const std::string& path, const RgbImage& image) { WriteRgbImageFile(path, image); }
 
 Mask ReadMask(const std::string& path) {
   MVS2_CHECK(fs::is_regular_file(path), path << ": mask file does not exist");
-  const cv::Mat grey = cv::imread(path, cv::IMREAD_GRAYSCALE);
-  MVS2_CHECK(!grey.empty(), path << ": OpenCV cannot decode this mask");
-  Mask mask(grey.cols, grey.rows);
-  for (int r = 0; r < grey.rows; ++r) {
-    std::memcpy(&mask.at(r, 0), grey.ptr<uint8_t>(r), static_cast<size_t>(grey.cols));
-  }
-  return mask;
+  return ReadGreyImageFile(path);
 }
+
+void WriteMask(const std::string& path, const Mask& mask) { WriteGreyImageFile(path, mask); }
 
 }  // namespace colmap
 }  // namespace mvs2

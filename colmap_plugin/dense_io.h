@@ -59,12 +59,16 @@ std::string MapPath(const std::string& workspace, const std::string& image_name,
 // relative to it with '/' separators, sorted. Hidden files are left out.
 std::vector<std::string> ListImages(const std::string& images_dir);
 
-// Reads any image OpenCV decodes as RGB (grey images come back as three equal channels); throws naming the file.
+// Images in the formats ListImages accepts, decoded by colmap_plugin/image_codecs.h to the pixels OpenCV gives
+// (EXIF orientation not applied). Reads any image as RGB (grey images come back as three equal channels);
+// throws naming the file.
 RgbImage ReadImage(const std::string& path);
 // Writes an image in the format of the path's extension (atomically).
 void WriteImage(const std::string& path, const RgbImage& image);
 // A mask as stereo_fusion reads it (MASK_PATH/NAME.png, zero = excluded): any image, converted to grey.
 Mask ReadMask(const std::string& path);
+// Writes a one-channel image (a mask, an occlusion map) in the format of the path's extension (atomically).
+void WriteMask(const std::string& path, const Mask& mask);
 
 }  // namespace colmap
 }  // namespace mvs2

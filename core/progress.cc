@@ -28,7 +28,9 @@ double Progress::ElapsedSeconds() const {
 
 std::string Progress::FormatDuration(double seconds) {
   char buffer[64];
-  if (seconds < 60) {
+  if (seconds < 1) {
+    std::snprintf(buffer, sizeof(buffer), "%.2f s", seconds);  // short steps: one decimal would say little
+  } else if (seconds < 60) {
     std::snprintf(buffer, sizeof(buffer), "%.1f s", seconds);
   } else if (seconds < 3600) {
     const long s = std::lround(seconds);

@@ -58,6 +58,7 @@ TEST(Progress, ThreadSafeCounting) {
 
 TEST(Progress, FormatDuration) {
   EXPECT_EQ(Progress::FormatDuration(3.14), "3.1 s");
+  EXPECT_EQ(Progress::FormatDuration(0.314), "0.31 s");
   EXPECT_EQ(Progress::FormatDuration(245), "4 min 05 s");
   EXPECT_EQ(Progress::FormatDuration(3720), "1 h 02 min");
 }

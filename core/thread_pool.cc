@@ -1,6 +1,7 @@
 #include "core/thread_pool.h"
 
 #include <atomic>
+#include <memory>
 
 namespace mvs2 {
 
@@ -69,22 +70,34 @@ void ThreadPool::Wait() {
 }
 
 void ThreadPool::ParallelFor(size_t n, const std::function<void(size_t, int)>& fn) {
-  std::atomic<size_t> next{0};
-  std::atomic<bool> failed{false};
+  ParallelForAsync(n, fn);
+  Wait();
+}
+
+void ThreadPool::ParallelForAsync(size_t n, std::function<void(size_t, int)> fn) {
+  // Shared by the tasks, so that it lives as long as the last of them.
+  struct State {
+    std::function<void(size_t, int)> fn;
+    size_t n = 0;
+    std::atomic<size_t> next{0};
+    std::atomic<bool> failed{false};
+  };
+  auto state = std::make_shared<State>();
+  state->fn = std::move(fn);
+  state->n = n;
   const size_t tasks = std::min<size_t>(n, workers_.size());
   for (size_t t = 0; t < tasks; ++t) {
-    Add([&](int thread_id) {
-      for (size_t i = next++; i < n && !failed; i = next++) {
+    Add([state](int thread_id) {
+      for (size_t i = state->next++; i < state->n && !state->failed; i = state->next++) {
         try {
-          fn(i, thread_id);
+          state->fn(i, thread_id);
         } catch (...) {
-          failed = true;
+          state->failed = true;
           throw;
         }
       }
     });
   }
-  Wait();
 }
 
 void ParallelFor(size_t n, int num_threads, const std::function<void(size_t, int)>& fn) {

@@ -33,6 +33,9 @@ class ThreadPool {
   // Runs fn(i, thread_id) for i in [0, n) on the pool and waits; rethrows the first exception. Once a task
   // has thrown, indices not yet started are skipped.
   void ParallelFor(size_t n, const std::function<void(size_t i, int thread_id)>& fn);
+  // The same without waiting: returns at once, Wait() waits for it (and rethrows). The caller may do other work
+  // meanwhile; whatever fn reads must outlive the Wait().
+  void ParallelForAsync(size_t n, std::function<void(size_t i, int thread_id)> fn);
 
  private:
   void WorkerLoop(int thread_id);

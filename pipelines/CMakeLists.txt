@@ -23,7 +23,9 @@ mvs2_target_warnings(mvs2)
 
 # Synthetic scenes with exact ground truth, and the evaluation tools (mvs2 synth, mvs2 eval).
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgcodecs imgproc)
-find_package(PCL 1.13 REQUIRED COMPONENTS common io kdtree search)
+# No PCL io (it loads VTK) and no OpenCV in mvs2_pipelines: `mvs2` starts in a few milliseconds (PLY and images
+# through colmap_plugin/ply_io.h and image_codecs.h).
+find_package(PCL 1.13 REQUIRED COMPONENTS common kdtree search)
 mvs2_library(mvs2_pipelines
   SOURCES
     eval_cloud.cc
@@ -37,8 +39,8 @@ mvs2_library(mvs2_pipelines
     synth_workspace.cc
     synth_writer.cc
   PUBLIC_LIBS mvs2_core mvs2_colmap_plugin mvs2_fusion
-  PRIVATE_LIBS ${OpenCV_LIBS} ${PCL_LIBRARIES})
-target_include_directories(mvs2_pipelines SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS} ${PCL_INCLUDE_DIRS})
+  PRIVATE_LIBS ${PCL_LIBRARIES})
+target_include_directories(mvs2_pipelines SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_link_libraries(mvs2 PRIVATE mvs2_pipelines)
 
 # `mvs2 patch_match_stereo`: the network's depth maps for a COLMAP dense workspace (with test-time adaptation).

@@ -7,14 +7,10 @@
 #include <iomanip>
 #include <sstream>
 
-#include <pcl/PCLPointCloud2.h>
-#include <pcl/common/io.h>
-#include <pcl/console/print.h>
-#include <pcl/conversions.h>
-#include <pcl/io/ply_io.h>
 #include <pcl/kdtree/kdtree_flann.h>
 #include <pcl/point_types.h>
 
+#include "colmap_plugin/ply_io.h"
 #include "core/error.h"
 #include "core/thread_pool.h"
 
@@ -83,31 +79,14 @@ std::vector<Eigen::Vector3f> ReadPointCloud(const std::string& path) {
     MVS2_CHECK(in.gcount() == 4 && (magic == "ply\n" || magic == "ply\r"),
                "point cloud " << path << " is not a PLY file (no 'ply' magic line)");
   }
-  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
-  pcl::PCLPointCloud2 blob;
-  pcl::PLYReader reader;
-  Eigen::Vector4f origin;
-  Eigen::Quaternionf orientation;
-  int ply_version = 0;
-  int data_type = 0;
-  unsigned int data_idx = 0;
-  // The header alone first, so a PLY without vertices gets its own message rather than PCL's.
-  MVS2_CHECK(reader.readHeader(path, blob, origin, orientation, ply_version, data_type, data_idx) >= 0,
-             "point cloud " << path << ": PCL cannot parse the PLY header");
-  for (const char* field : {"x", "y", "z"}) {
-    MVS2_CHECK(pcl::getFieldIndex(blob, field) >= 0,
-               "point cloud " << path << " is not a point cloud: it has no vertex property '" << field << "'");
-  }
-  MVS2_CHECK(static_cast<size_t>(blob.width) * blob.height > 0, "point cloud " << path << " is empty (0 vertices)");
-  MVS2_CHECK(reader.read(path, blob) >= 0, "point cloud " << path << ": PCL cannot read the vertex data");
-  pcl::PointCloud<pcl::PointXYZ> cloud;
-  pcl::fromPCLPointCloud2(blob, cloud);
+  const std::vector<Eigen::Vector3f> cloud = colmap::ReadPlyPoints(path);
+  MVS2_CHECK(!cloud.empty(), "point cloud " << path << " is empty (0 vertices)");
   std::vector<Eigen::Vector3f> points;
   points.reserve(cloud.size());
   size_t non_finite = 0;
-  for (const pcl::PointXYZ& p : cloud) {
-    if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) {
-      points.emplace_back(p.x, p.y, p.z);
+  for (const Eigen::Vector3f& p : cloud) {
+    if (p.allFinite()) {
+      points.push_back(p);
     } else {
       ++non_finite;
     }

@@ -46,7 +46,7 @@ struct CloudEvalResult {
   std::vector<TauScore> scores;
 };
 
-// Reads the vertex positions of any PLY point cloud (ASCII or binary, any extra properties) with PCL.
+// Reads the vertex positions of any PLY point cloud (ASCII or binary, any extra properties; colmap_plugin/ply_io.h).
 // Throws naming the file when it is missing, not a PLY, has no x/y/z vertex properties or no points.
 std::vector<Eigen::Vector3f> ReadPointCloud(const std::string& path);
 

@@ -2,9 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 
-#include <opencv2/imgcodecs.hpp>
 
+#include "colmap_plugin/dense_io.h"
 #include "core/error.h"
 
 namespace mvs2 {
@@ -145,18 +146,18 @@ ImageTexture::ImageTexture(int width, int height, std::vector<Eigen::Vector3f> p
 }
 
 ImageTexture ImageTexture::Load(const std::string& path) {
-  const cv::Mat image = cv::imread(path, cv::IMREAD_COLOR);
-  MVS2_CHECK(!image.empty(), "cannot read texture image " << path);
-  std::vector<Eigen::Vector3f> pixels(static_cast<size_t>(image.cols) * image.rows);
-  for (int r = 0; r < image.rows; ++r) {
-    for (int c = 0; c < image.cols; ++c) {
-      const cv::Vec3b bgr = image.at<cv::Vec3b>(r, c);
-      pixels[static_cast<size_t>(r) * image.cols + c] =
-          Eigen::Vector3f(static_cast<float>(SrgbToLinear(bgr[2] / 255.0)), static_cast<float>(SrgbToLinear(bgr[1] / 255.0)),
-                          static_cast<float>(SrgbToLinear(bgr[0] / 255.0)));
+  MVS2_CHECK(std::filesystem::is_regular_file(path), "cannot read texture image " << path << ": file does not exist");
+  const RgbImage image = colmap::ReadImage(path);
+  std::vector<Eigen::Vector3f> pixels(static_cast<size_t>(image.width()) * image.height());
+  for (int r = 0; r < image.height(); ++r) {
+    for (int c = 0; c < image.width(); ++c) {
+      const uint8_t* rgb = image.pixel(r, c);
+      pixels[static_cast<size_t>(r) * image.width() + c] =
+          Eigen::Vector3f(static_cast<float>(SrgbToLinear(rgb[0] / 255.0)), static_cast<float>(SrgbToLinear(rgb[1] / 255.0)),
+                          static_cast<float>(SrgbToLinear(rgb[2] / 255.0)));
     }
   }
-  return ImageTexture(image.cols, image.rows, std::move(pixels));
+  return ImageTexture(image.width(), image.height(), std::move(pixels));
 }
 
 Eigen::Vector3d ImageTexture::Lookup(const Eigen::Vector2d& uv) const {

@@ -1,10 +1,8 @@
 #include "pipelines/synth_writer.h"
 
+#include <algorithm>
 #include <iomanip>
 #include <sstream>
-
-#include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 
 #include "colmap_plugin/dense_io.h"
 #include "colmap_plugin/sparse_model.h"
@@ -37,12 +35,6 @@ std::string Quote(const std::string& s) {
     }
   }
   return out + "\"";
-}
-
-void WritePng(const std::string& path, const cv::Mat& image) {
-  WriteFileAtomicPath(path, [&](const std::string& tmp) {
-    MVS2_CHECK(cv::imwrite(tmp, image), "cannot write image " << path);
-  });
 }
 
 colmap::Reconstruction ToReconstruction(const SynthResult& result) {
@@ -154,14 +146,11 @@ void WriteSynthScene(const SynthResult& result, const std::string& dir) {
 
   for (const RenderedView& v : result.views) {
     const int W = v.view.camera.width(), H = v.view.camera.height();
-    cv::Mat bgr(H, W, CV_8UC3);
-    for (int r = 0; r < H; ++r) {
-      for (int c = 0; c < W; ++c) {
-        const uint8_t* rgb = &v.rgb[(static_cast<size_t>(r) * W + c) * 3];
-        bgr.at<cv::Vec3b>(r, c) = cv::Vec3b(rgb[2], rgb[1], rgb[0]);
-      }
-    }
-    WritePng(dir + "/images/" + v.view.name, bgr);
+    MVS2_CHECK(v.rgb.size() == static_cast<size_t>(W) * H * 3,
+               "synth: view " << v.view.name << " has " << v.rgb.size() << " colour values for " << W << "x" << H);
+    RgbImage image(W, H);
+    std::copy(v.rgb.begin(), v.rgb.end(), image.data().begin());
+    colmap::WriteImage(dir + "/images/" + v.view.name, image);
     colmap::WriteDepthMap(dir + "/gt/depth/" + v.view.name + ".bin", v.depth);
     colmap::WriteNormalMap(dir + "/gt/normal/" + v.view.name + ".bin", v.normal);
   }
@@ -183,8 +172,13 @@ void WriteSynthScene(const SynthResult& result, const std::string& dir) {
   for (const OcclusionMask& m : result.occlusions) {
     const View& ref = result.views[m.ref].view;
     const View& src = result.views[m.src].view;
-    cv::Mat mask(ref.camera.height(), ref.camera.width(), CV_8UC1, const_cast<uint8_t*>(m.mask.data()));
-    WritePng(dir + "/gt/occlusion/" + OcclusionMaskName(ref.name, src.name), mask);
+    const int W = ref.camera.width(), H = ref.camera.height();
+    MVS2_CHECK(m.mask.size() == static_cast<size_t>(W) * H,
+               "synth: occlusion mask " << ref.name << "/" << src.name << " has " << m.mask.size() << " values for "
+                                        << W << "x" << H);
+    Mask mask(W, H);
+    std::copy(m.mask.begin(), m.mask.end(), mask.data().begin());
+    colmap::WriteMask(dir + "/gt/occlusion/" + OcclusionMaskName(ref.name, src.name), mask);
     pairs << ref.name << " " << src.name << "\n";
   }
   WriteTextFileAtomic(dir + "/gt/occlusion/pairs.txt", pairs.str());

@@ -13,6 +13,9 @@ PACKAGES=(
   # colmap_plugin: the colmap binary for SfM, undistortion and meshing; OpenCV for images; Ceres for the
   # similarity alignment of SfM models; Boost for command lines
   colmap libopencv-dev libceres-dev libboost-program-options-dev
+  # colmap_plugin: image files read and written with the codec libraries directly (image_codecs.h), so that
+  # `mvs2` does not load OpenCV's imgcodecs
+  libpng-dev libjpeg-dev libtiff-dev
   # network: LibTorch (CPU; oneDNN for the 3D convolutions)
   libtorch-dev
   # evaluation and fusion: k-d trees, outlier removal, voxel grids
