@@ -90,22 +90,40 @@ class HugePageArray {
   size_t size_ = 0;
 };
 
-// 1 = the pixel is already in a point.
-using ConsumedMask = HugePageArray<uint8_t>;
+// Which pixels of a view are already in a point. The commit of one block of rows runs while the pool checks
+// the next block, so the checks read the masks as the commit writes them: every access is a relaxed atomic
+// (a plain byte load or store on x86). What a check reads only decides how many pixels it pre-filters; the
+// commit decides, in pixel order, from the masks as they are then, so the result does not depend on timing.
+class ConsumedMask {
+ public:
+  ConsumedMask() = default;
+  explicit ConsumedMask(size_t n) : bytes_(n, 0) {}
+  bool empty() const { return bytes_.empty(); }
+  size_t size() const { return bytes_.size(); }
+  bool test(size_t i) const { return __atomic_load_n(&bytes_[i], __ATOMIC_RELAXED) != 0; }
+  void set(size_t i) { __atomic_store_n(&bytes_[i], uint8_t{1}, __ATOMIC_RELAXED); }
+  const void* address(size_t i) const { return &bytes_[i]; }  // for prefetching
 
-// What the checks read of one pixel, packed so that a neighbour lookup touches one cache line: the depth
-// (zero where the pixel is invalid, masked out or not confident enough) and the unit camera-frame normal (zero
-// when unknown).
-struct PixelData {
-  float depth = 0;
-  float nx = 0, ny = 0, nz = 0;
+ private:
+  HugePageArray<uint8_t> bytes_;
 };
 
+// What the checks read of one pixel, packed so that a neighbour lookup touches one cache line: the depth
+// (zero where the pixel is invalid, masked out or not confident enough), the unit camera-frame normal in
+// 1/32767 steps (zero when unknown; the quantisation is 0.002 degrees, against a 10 degree test) and the colour
+// sampled at the map's pixel (black without an image).
+struct PixelData {
+  float depth = 0;
+  int16_t normal[3] = {0, 0, 0};
+  uint8_t rgb[3] = {0, 0, 0};
+};
+static_assert(sizeof(PixelData) == 16, "one neighbour lookup reads 16 bytes");
+constexpr double kNormalScale = 32767.0;
+
 // A view's maps in the form the checks read them, with everything derived once per load: the camera at the
-// depth map's size, the pose, the packed pixels and the colours sampled at the map's pixels.
+// depth map's size, the pose and the packed pixels.
 struct LoadedView {
   HugePageArray<PixelData> pixels;  // row-major, width * height
-  HugePageArray<uint8_t> rgb;       // 3 per map pixel; empty: black
   bool has_normals = false;
   Eigen::Matrix3d R;  // world to camera
   Eigen::Vector3d t;
@@ -119,13 +137,12 @@ struct LoadedView {
     const int row = pixel / width, col = pixel % width;
     return {(col + kMapPixelOffset - cx) / fx * d, (row + kMapPixelOffset - cy) / fy * d, d};
   }
-  Eigen::Vector3d NormalAt(int pixel) const {
-    const PixelData& p = pixels[pixel];
-    return {p.nx, p.ny, p.nz};
+  static Eigen::Vector3d NormalOf(const PixelData& p) {
+    return Eigen::Vector3d(p.normal[0], p.normal[1], p.normal[2]) / kNormalScale;
   }
+  Eigen::Vector3d NormalAt(int pixel) const { return NormalOf(pixels[pixel]); }
   Eigen::Vector3d ColorAt(int pixel) const {
-    if (rgb.empty()) return Eigen::Vector3d::Zero();
-    const uint8_t* c = &rgb[static_cast<size_t>(pixel) * 3];
+    const uint8_t* c = pixels[pixel].rgb;
     return {static_cast<double>(c[0]), static_cast<double>(c[1]), static_cast<double>(c[2])};
   }
 };
@@ -163,6 +180,7 @@ std::unique_ptr<LoadedView> Prepare(const View& view, ViewMaps maps, const Fusio
   const float* depth = m.depth.data().data();
   const float* normals = m.normals.empty() ? nullptr : m.normals.data().data();
   const bool same_size_mask = !m.mask.empty() && m.mask.width() == width && m.mask.height() == height;
+  const bool same_size_image = !m.image.empty() && m.image.width() == width && m.image.height() == height;
   for (int r = 0; r < height; ++r) {
     for (int c = 0; c < width; ++c) {
       const size_t i = static_cast<size_t>(r) * width + c;
@@ -180,22 +198,15 @@ std::unique_ptr<LoadedView> Prepare(const View& view, ViewMaps maps, const Fusio
         const Eigen::Vector3f n(normals[i], normals[num_pixels + i], normals[2 * num_pixels + i]);
         const float norm = n.norm();
         const Eigen::Vector3f unit = norm > 0 ? Eigen::Vector3f(n / norm) : n;
-        p.nx = unit.x();
-        p.ny = unit.y();
-        p.nz = unit.z();
-      }
-    }
-  }
-  if (!m.image.empty()) {
-    loaded->rgb = HugePageArray<uint8_t>(num_pixels * 3, 0);
-    if (m.image.width() == width && m.image.height() == height) {
-      std::copy(m.image.data().begin(), m.image.data().end(), loaded->rgb.data());
-    } else {
-      for (int r = 0; r < height; ++r)
-        for (int c = 0; c < width; ++c) {
-          const uint8_t* rgb = SampleAtMapPixel(m.image, r, c, width, height);
-          std::copy(rgb, rgb + 3, &loaded->rgb[(static_cast<size_t>(r) * width + c) * 3]);
+        for (int k = 0; k < 3; ++k) {
+          const float scaled = unit[k] * static_cast<float>(kNormalScale);  // in [-32767, 32767]
+          p.normal[k] = static_cast<int16_t>(scaled >= 0 ? scaled + 0.5f : scaled - 0.5f);  // (lround is a slow call)
         }
+      }
+      if (!m.image.empty()) {
+        const uint8_t* rgb = same_size_image ? &m.image.data()[i * 3] : SampleAtMapPixel(m.image, r, c, width, height);
+        std::copy(rgb, rgb + 3, p.rgb);
+      }
     }
   }
   const Camera camera = CameraForMap(view.camera, width, height);
@@ -240,7 +251,7 @@ class ViewCache {
       const int index = missing[k];
       const size_t pixels = static_cast<size_t>(loaded[k]->width) * loaded[k]->height;
       ConsumedMask& consumed = consumed_[index];
-      if (consumed.empty()) consumed = ConsumedMask(pixels, 0);
+      if (consumed.empty()) consumed = ConsumedMask(pixels);
       MVS2_CHECK_EQ(consumed.size(), pixels, "image '" << views_[index].name << "': the depth map changed size");
       resident_[index] = std::move(loaded[k]);
     }
@@ -299,11 +310,16 @@ Eigen::Vector3d ReferencePoint(const LoadedView& ref, const Eigen::Vector3d& q, 
   return {(qu - ref.cx) / ref.fx * q.z(), (qv - ref.cy) / ref.fy * q.z(), q.z()};
 }
 
-// One neighbour pixel that agrees with a reference pixel: its position in the reference's neighbour list
-// and its pixel index (row * width + col) there.
+// One neighbour pixel that agrees with a reference pixel: its position in the reference's neighbour list, its
+// pixel index (row * width + col) there, and its contribution to the point (reference camera frame), so that a
+// commit which finds some members taken sums the others without reading the neighbours' maps again (those
+// reads missed the cache).
 struct Member {
   int slot = 0;
   int pixel = 0;
+  Eigen::Vector3f xyz;
+  Eigen::Vector3f normal;  // zero when the neighbour has none
+  Rgb8 rgb;
 };
 
 // A reference pixel with enough agreeing neighbours, and its point computed as if every member is still
@@ -340,11 +356,12 @@ void FinishCandidate(const LoadedView& ref, const Eigen::Vector3d& xyz_sum, cons
   }
 }
 
-// The mean position, normal and colour of the reference pixel and the given members (those not yet consumed
-// when `skip_consumed` is given), in world coordinates, into the candidate; returns how many pixels it used.
-int MeanPoint(const LoadedView& ref, int row, const std::vector<const LoadedView*>& loaded,
-              const std::vector<PairTransform>& transforms, const Member* members, int num_members,
-              const std::vector<ConsumedMask*>* skip_consumed, Candidate* c) {
+// The mean position, normal and colour of the reference pixel and its members (those not yet consumed when
+// `consumed` is given), in world coordinates, into the candidate; returns how many pixels it used. CheckRow and
+// the commit both compute points here, from the same stored members, so a point does not depend on which of
+// the two computed it.
+int MeanPoint(const LoadedView& ref, int row, const Member* members, int num_members,
+              const std::vector<ConsumedMask*>* consumed, Candidate* c) {
   const int ref_pixel = row * ref.width + c->col;
   Eigen::Vector3d xyz = ref.PointAt(ref_pixel, ref.at(ref_pixel).depth);
   Eigen::Vector3d normal = ref.NormalAt(ref_pixel);
@@ -352,16 +369,10 @@ int MeanPoint(const LoadedView& ref, int row, const std::vector<const LoadedView
   int count = 1;
   for (int m = 0; m < num_members; ++m) {
     const Member& member = members[m];
-    if (skip_consumed != nullptr && (*(*skip_consumed)[member.slot])[member.pixel]) continue;
-    const LoadedView& nb = *loaded[member.slot];
-    const PairTransform& T = transforms[member.slot];
-    // The same arithmetic as CheckRow, so the result does not depend on which of the two computed it.
-    const Eigen::Vector3d q = BackToReference(T, nb, member.pixel, nb.at(member.pixel).depth);
-    const double inv_qz = 1.0 / q.z();
-    xyz += ReferencePoint(ref, q, q.x() * inv_qz, q.y() * inv_qz);
-    const Eigen::Vector3d nj = nb.NormalAt(member.pixel);
-    if (nj.squaredNorm() > 0) normal += T.Rt * nj;
-    rgb += nb.ColorAt(member.pixel);
+    if (consumed != nullptr && (*consumed)[member.slot]->test(member.pixel)) continue;
+    xyz += member.xyz.cast<double>();
+    normal += member.normal.cast<double>();
+    rgb += member.rgb.cast<double>();
     ++count;
   }
   FinishCandidate(ref, xyz, normal, rgb, count, c);
@@ -371,16 +382,18 @@ int MeanPoint(const LoadedView& ref, int row, const std::vector<const LoadedView
 // Per-thread scratch of CheckRow: the row's pixels still to fuse and what their neighbours agreed on so far.
 struct RowScratch {
   std::vector<int> cols;
-  std::vector<Eigen::Vector3d> xyz_sum, normal_sum, rgb_sum;  // reference camera frame
   std::vector<int> num_members;
   std::vector<Member> members;  // cols.size() x (number of slots)
+  std::vector<double> proj_z;   // per col: depth of its point in the current neighbour
+  std::vector<int> proj_pixel;  // per col: the neighbour's pixel it projects to, -1 = outside
 };
 
 // The checks of one reference row against every neighbour: read-only on the maps and the consumed masks.
 // Neighbour by neighbour over the whole row, so each neighbour's map is walked along one line while it is in
-// cache (pixel by pixel over all neighbours, the loads of 15+ maps thrash it). The agreeing points are summed
-// on the way, in slot order as MeanPoint does (the reprojection test computes them in the reference frame
-// anyway), so a candidate whose members are all still free at commit time needs no second pass.
+// cache (pixel by pixel over all neighbours, the loads of 15+ maps thrash it). Each agreeing pixel keeps its
+// point in the reference frame (the reprojection test computes it anyway), and the candidate's point is
+// computed here, in parallel, so that a candidate whose members are all still free at commit time costs the
+// serial commit nothing more.
 void CheckRow(int row, const std::vector<const LoadedView*>& loaded, const std::vector<PairTransform>& transforms,
               const std::vector<ConsumedMask*>& consumed, const FusionOptions& options, double cos_max_normal,
               double max_reproj_sq, RowScratch* scratch, RowCandidates* out) {
@@ -398,43 +411,51 @@ void CheckRow(int row, const std::vector<const LoadedView*>& loaded, const std::
     const int ref_pixel = row * ref.width + col;
     if (!(ref.at(ref_pixel).depth > 0)) continue;
     ++out->num_valid;
-    if (!ref_consumed[ref_pixel]) w.cols.push_back(col);
+    if (!ref_consumed.test(ref_pixel)) w.cols.push_back(col);
   }
   const size_t n = w.cols.size();
-  w.xyz_sum.resize(n);
-  w.normal_sum.resize(n);
-  w.rgb_sum.resize(n);
   w.num_members.assign(n, 0);
   w.members.resize(n * num_slots);
-  for (size_t a = 0; a < n; ++a) {
-    const int ref_pixel = row * ref.width + w.cols[a];
-    w.xyz_sum[a] = ref.PointAt(ref_pixel, ref.at(ref_pixel).depth);
-    w.normal_sum[a] = ref.NormalAt(ref_pixel);
-    w.rgb_sum[a] = ref.ColorAt(ref_pixel);
-  }
+  w.proj_z.resize(n);
+  w.proj_pixel.resize(n);
 
   for (size_t s = 1; s < num_slots; ++s) {
     const LoadedView& nb = *loaded[s];
     const PairTransform& T = transforms[s];
     const ConsumedMask& nb_consumed = *consumed[s];
     const Eigen::Vector3d row_part = T.H.col(1) * ref_v + T.H.col(2);
+    // First the projections of the whole row (arithmetic only), then the lookups in the neighbour's maps, with
+    // the ones a few pixels ahead prefetched: the lookups miss the cache (15+ maps of several MB each), and
+    // waiting on each in turn was half of the time of the checks.
     for (size_t a = 0; a < n; ++a) {
       const int col = w.cols[a];
-      const int ref_pixel = row * ref.width + col;
-      const PixelData& rp = ref.at(ref_pixel);
-      const double d = rp.depth;
-      const double ref_u = col + kMapPixelOffset;
-      const Eigen::Vector3d p = d * (T.H.col(0) * ref_u + row_part) + T.e;
+      const double d = ref.at(row * ref.width + col).depth;
+      const Eigen::Vector3d p = d * (T.H.col(0) * (col + kMapPixelOffset) + row_part) + T.e;
+      w.proj_z[a] = p.z();
+      w.proj_pixel[a] = -1;
       if (p.z() <= 0) continue;
       const double inv_z = 1.0 / p.z();
       const double uf = p.x() * inv_z + kRound, vf = p.y() * inv_z + kRound;
       if (!(uf >= 0 && vf >= 0 && uf < nb.width && vf < nb.height)) continue;
-      const int c = static_cast<int>(uf), r = static_cast<int>(vf);
-      const int pixel = r * nb.width + c;
+      w.proj_pixel[a] = static_cast<int>(vf) * nb.width + static_cast<int>(uf);
+    }
+    constexpr size_t kPrefetchAhead = 8;
+    for (size_t a = 0; a < n; ++a) {
+      if (a + kPrefetchAhead < n && w.proj_pixel[a + kPrefetchAhead] >= 0) {
+        __builtin_prefetch(&nb.at(w.proj_pixel[a + kPrefetchAhead]));
+        __builtin_prefetch(nb_consumed.address(w.proj_pixel[a + kPrefetchAhead]));
+      }
+      const int pixel = w.proj_pixel[a];
+      if (pixel < 0) continue;
+      const int col = w.cols[a];
+      const int ref_pixel = row * ref.width + col;
+      const PixelData& rp = ref.at(ref_pixel);
+      const double ref_u = col + kMapPixelOffset;
+      const double pz = w.proj_z[a];
       const PixelData& np = nb.at(pixel);
       const double dj = np.depth;
-      if (!(dj > 0) || std::abs(p.z() - dj) > max_depth_error * dj) continue;
-      if (nb_consumed[pixel]) continue;
+      if (!(dj > 0) || std::abs(pz - dj) > max_depth_error * dj) continue;
+      if (nb_consumed.test(pixel)) continue;
       // The neighbour's own point, back in the reference view, must land near the reference pixel.
       const Eigen::Vector3d q = BackToReference(T, nb, pixel, dj);
       if (q.z() <= 0) continue;
@@ -442,16 +463,18 @@ void CheckRow(int row, const std::vector<const LoadedView*>& loaded, const std::
       const double qu = q.x() * inv_qz, qv = q.y() * inv_qz;
       const double du = qu - ref_u, dv = qv - ref_v;
       if (du * du + dv * dv > max_reproj_sq) continue;
-      const Eigen::Vector3d nj(np.nx, np.ny, np.nz);
+      const Eigen::Vector3d nj = LoadedView::NormalOf(np);
       const bool has_nj = nb.has_normals && nj.squaredNorm() > 0;
       if (has_nj) {
-        const Eigen::Vector3d ref_normal(rp.nx, rp.ny, rp.nz);
+        const Eigen::Vector3d ref_normal = LoadedView::NormalOf(rp);
         if (ref_normal.squaredNorm() > 0 && (T.R * ref_normal).dot(nj) < cos_max_normal) continue;
       }
-      w.members[a * num_slots + w.num_members[a]++] = {static_cast<int>(s), pixel};
-      w.xyz_sum[a] += ReferencePoint(ref, q, qu, qv);
-      if (has_nj) w.normal_sum[a] += T.Rt * nj;
-      w.rgb_sum[a] += nb.ColorAt(pixel);
+      Member& member = w.members[a * num_slots + w.num_members[a]++];
+      member.slot = static_cast<int>(s);
+      member.pixel = pixel;
+      member.xyz = ReferencePoint(ref, q, qu, qv).cast<float>();
+      member.normal = has_nj ? Eigen::Vector3f((T.Rt * nj).cast<float>()) : Eigen::Vector3f::Zero();
+      member.rgb = Rgb8(np.rgb[0], np.rgb[1], np.rgb[2]);
     }
   }
 
@@ -464,8 +487,60 @@ void CheckRow(int row, const std::vector<const LoadedView*>& loaded, const std::
     candidate.num_members = w.num_members[a];
     out->members.insert(out->members.end(), w.members.begin() + a * num_slots,
                         w.members.begin() + a * num_slots + w.num_members[a]);
-    FinishCandidate(ref, w.xyz_sum[a], w.normal_sum[a], w.rgb_sum[a], count, &candidate);
+    MeanPoint(ref, row, &out->members[candidate.first_member], candidate.num_members, nullptr, &candidate);
     out->candidates.push_back(candidate);
+  }
+}
+
+// Commits the candidates of `num_rows` checked rows from `row0` in pixel order: a neighbour pixel taken by an
+// earlier point is not used twice (the point is recomputed without it, and dropped when too few pixels remain).
+void CommitBlock(size_t view_index, int row0, std::vector<RowCandidates>& rows, int num_rows,
+                 const std::vector<int>& needed, const std::vector<const LoadedView*>& loaded,
+                 const std::vector<ConsumedMask*>& consumed,
+                 const FusionOptions& options, std::vector<uint32_t>* point_views, PointCloud* cloud,
+                 FusionStats* stats) {
+  const LoadedView& ref = *loaded[0];
+  for (int k = 0; k < num_rows; ++k) {
+    stats->num_valid_pixels += rows[k].num_valid;
+    const int row = row0 + k;
+    std::vector<Candidate>& candidates = rows[k].candidates;
+    for (size_t c = 0; c < candidates.size(); ++c) {
+      // The masks of the members a few candidates ahead are read at random places: prefetched.
+      constexpr size_t kPrefetchAhead = 4;
+      if (c + kPrefetchAhead < candidates.size()) {
+        const Candidate& ahead = candidates[c + kPrefetchAhead];
+        for (int m = 0; m < ahead.num_members; ++m) {
+          const Member& member = rows[k].members[ahead.first_member + m];
+          __builtin_prefetch(consumed[member.slot]->address(member.pixel));
+        }
+      }
+      Candidate& candidate = candidates[c];
+      const Member* members = &rows[k].members[candidate.first_member];
+      int count = 1 + candidate.num_members;
+      bool all_free = true;
+      for (int m = 0; m < candidate.num_members && all_free; ++m) {
+        all_free = !consumed[members[m].slot]->test(members[m].pixel);
+      }
+      if (!all_free) {
+        count = MeanPoint(ref, row, members, candidate.num_members, &consumed, &candidate);
+        if (count < options.min_num_pixels) continue;
+      }
+      point_views->clear();
+      point_views->push_back(static_cast<uint32_t>(view_index));
+      for (int m = 0; m < candidate.num_members; ++m) {
+        ConsumedMask& mask = *consumed[members[m].slot];
+        if (mask.test(members[m].pixel)) continue;
+        mask.set(members[m].pixel);
+        point_views->push_back(static_cast<uint32_t>(needed[members[m].slot]));
+      }
+      consumed[0]->set(static_cast<size_t>(row) * ref.width + candidate.col);
+      stats->num_fused_pixels += count;
+      if (!options.bounding_box.isEmpty() && !options.bounding_box.contains(candidate.xyz.cast<double>())) {
+        continue;
+      }
+      std::sort(point_views->begin(), point_views->end());
+      cloud->Add(candidate.xyz, candidate.normal, candidate.rgb, point_views->data(), point_views->size());
+    }
   }
 }
 
@@ -520,7 +595,8 @@ PointCloud FuseDepthMaps(const ViewSet& views, const MapLoader& loader, const Fu
   AdviseHugePages(cloud.rgb);
   AdviseHugePages(cloud.visibility);
   AdviseHugePages(cloud.visibility_offsets);
-  std::vector<RowCandidates> rows(options.rows_per_block);
+  std::vector<RowCandidates> rows[2] = {std::vector<RowCandidates>(options.rows_per_block),
+                                       std::vector<RowCandidates>(options.rows_per_block)};
   std::vector<RowScratch> scratch(pool.NumThreads());
   std::vector<uint32_t> point_views;
   Progress progress("fusion", views.size());
@@ -542,47 +618,38 @@ PointCloud FuseDepthMaps(const ViewSet& views, const MapLoader& loader, const Fu
     std::vector<PairTransform> transforms(loaded.size());
     for (size_t s = 1; s < loaded.size(); ++s) transforms[s] = MakePairTransform(ref, *loaded[s]);
 
-    for (int row0 = 0; row0 < ref.height; row0 += options.rows_per_block) {
-      const int num_rows = std::min(ref.height, row0 + options.rows_per_block) - row0;
-      pool.ParallelFor(num_rows, [&](size_t k, int thread_id) {
-        rows[k].Clear();
+    // Blocks of rows: the pool checks block b + 1 while this thread commits block b (ConsumedMask says why
+    // the result does not depend on that overlap).
+    const int rows_per_block = options.rows_per_block;
+    const int num_blocks = (ref.height + rows_per_block - 1) / rows_per_block;
+    auto block_rows = [&](int b) { return std::min(ref.height, (b + 1) * rows_per_block) - b * rows_per_block; };
+    auto start_checks = [&](int b) {
+      std::vector<RowCandidates>* out = &rows[b % 2];
+      const int row0 = b * rows_per_block;
+      pool.ParallelForAsync(block_rows(b), [&, out, row0](size_t k, int thread_id) {
+        (*out)[k].Clear();
         CheckRow(row0 + static_cast<int>(k), loaded, transforms, consumed, options, cos_max_normal, max_reproj_sq,
-                 &scratch[thread_id], &rows[k]);
+                 &scratch[thread_id], &(*out)[k]);
       });
-      phase_end(&stats.check_seconds);
-      // Commit in pixel order: a neighbour pixel taken by an earlier point of this view is not used twice.
-      for (int k = 0; k < num_rows; ++k) {
-        stats.num_valid_pixels += rows[k].num_valid;
-        const int row = row0 + k;
-        for (Candidate& candidate : rows[k].candidates) {
-          const Member* members = &rows[k].members[candidate.first_member];
-          int count = 1 + candidate.num_members;
-          bool all_free = true;
-          for (int m = 0; m < candidate.num_members && all_free; ++m) {
-            all_free = !(*consumed[members[m].slot])[members[m].pixel];
-          }
-          if (!all_free) {
-            count = MeanPoint(ref, row, loaded, transforms, members, candidate.num_members, &consumed, &candidate);
-            if (count < options.min_num_pixels) continue;
-          }
-          point_views.clear();
-          point_views.push_back(static_cast<uint32_t>(i));
-          for (int m = 0; m < candidate.num_members; ++m) {
-            uint8_t& taken = (*consumed[members[m].slot])[members[m].pixel];
-            if (taken) continue;
-            taken = 1;
-            point_views.push_back(static_cast<uint32_t>(needed[members[m].slot]));
-          }
-          (*consumed[0])[static_cast<size_t>(row) * ref.width + candidate.col] = 1;
-          stats.num_fused_pixels += count;
-          if (!options.bounding_box.isEmpty() && !options.bounding_box.contains(candidate.xyz.cast<double>())) {
-            continue;
-          }
-          std::sort(point_views.begin(), point_views.end());
-          cloud.Add(candidate.xyz, candidate.normal, candidate.rgb, point_views.data(), point_views.size());
+    };
+    start_checks(0);
+    pool.Wait();
+    phase_end(&stats.check_seconds);
+    for (int b = 0; b < num_blocks; ++b) {
+      if (b + 1 < num_blocks) start_checks(b + 1);
+      try {
+        CommitBlock(i, b * rows_per_block, rows[b % 2], block_rows(b), needed, loaded, consumed, options,
+                    &point_views, &cloud, &stats);
+      } catch (...) {
+        try {
+          pool.Wait();  // the checks in flight read this view's state
+        } catch (...) {
         }
+        throw;
       }
       phase_end(&stats.commit_seconds);
+      pool.Wait();
+      phase_end(&stats.check_seconds);
     }
     ++stats.num_views;
     progress.Step(views[i].name + " (" + std::to_string(cloud.size()) + " points)");
