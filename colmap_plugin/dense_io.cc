@@ -7,6 +7,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <future>
 #include <sstream>
 
 #include "colmap_plugin/binary_io.h"
@@ -249,36 +250,50 @@ void WriteFusedPly(const std::string& path, const PointCloud& points) {
   // assembled in chunks and written with one call each: per-value stream writes dominate for millions of points.
   constexpr size_t kRecord = 6 * sizeof(float) + 3;
   constexpr size_t kChunk = 1 << 16;
-  WriteFileAtomic(path, [&](std::ostream& out) {
-    out << "ply\nformat binary_little_endian 1.0\nelement vertex " << points.size() << "\n"
-        << "property float x\nproperty float y\nproperty float z\n"
-        << "property float nx\nproperty float ny\nproperty float nz\n"
-        << "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n";
-    std::vector<char> buffer(std::min(points.size(), kChunk) * kRecord);
-    for (size_t begin = 0; begin < points.size(); begin += kChunk) {
-      const size_t end = std::min(points.size(), begin + kChunk);
-      char* record = buffer.data();
-      for (size_t i = begin; i < end; ++i, record += kRecord) {
-        std::memcpy(record, points.xyz[i].data(), 3 * sizeof(float));
-        std::memcpy(record + 3 * sizeof(float), points.normal[i].data(), 3 * sizeof(float));
-        std::memcpy(record + 6 * sizeof(float), points.rgb[i].data(), 3);
+  auto write_visibility = [&] {
+    WriteFileAtomic(path + ".vis", [&](std::ostream& out) {
+      WriteBinary<uint64_t>(out, points.size());
+      std::vector<uint32_t> buffer;
+      buffer.reserve(1 << 18);
+      for (size_t i = 0; i < points.size(); ++i) {
+        buffer.push_back(static_cast<uint32_t>(points.NumViews(i)));
+        buffer.insert(buffer.end(), points.VisibilityBegin(i), points.VisibilityEnd(i));
+        if (buffer.size() >= (1 << 18) || i + 1 == points.size()) {
+          out.write(reinterpret_cast<const char*>(buffer.data()), static_cast<std::streamsize>(buffer.size() * 4));
+          buffer.clear();
+        }
       }
-      out.write(buffer.data(), static_cast<std::streamsize>((end - begin) * kRecord));
-    }
-  });
-  WriteFileAtomic(path + ".vis", [&](std::ostream& out) {
-    WriteBinary<uint64_t>(out, points.size());
-    std::vector<uint32_t> buffer;
-    buffer.reserve(1 << 18);
-    for (size_t i = 0; i < points.size(); ++i) {
-      buffer.push_back(static_cast<uint32_t>(points.NumViews(i)));
-      buffer.insert(buffer.end(), points.VisibilityBegin(i), points.VisibilityEnd(i));
-      if (buffer.size() >= (1 << 18) || i + 1 == points.size()) {
-        out.write(reinterpret_cast<const char*>(buffer.data()), static_cast<std::streamsize>(buffer.size() * 4));
-        buffer.clear();
+    });
+  };
+  // The two files are independent: .vis is written on a second thread meanwhile (each write ends with an fsync;
+  // for a million points the two take a good part of a fast fusion's time).
+  std::future<void> visibility = std::async(std::launch::async, write_visibility);
+  try {
+    WriteFileAtomic(path, [&](std::ostream& out) {
+      out << "ply\nformat binary_little_endian 1.0\nelement vertex " << points.size() << "\n"
+          << "property float x\nproperty float y\nproperty float z\n"
+          << "property float nx\nproperty float ny\nproperty float nz\n"
+          << "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n";
+      std::vector<char> buffer(std::min(points.size(), kChunk) * kRecord);
+      for (size_t begin = 0; begin < points.size(); begin += kChunk) {
+        const size_t end = std::min(points.size(), begin + kChunk);
+        char* record = buffer.data();
+        for (size_t i = begin; i < end; ++i, record += kRecord) {
+          std::memcpy(record, points.xyz[i].data(), 3 * sizeof(float));
+          std::memcpy(record + 3 * sizeof(float), points.normal[i].data(), 3 * sizeof(float));
+          std::memcpy(record + 6 * sizeof(float), points.rgb[i].data(), 3);
+        }
+        out.write(buffer.data(), static_cast<std::streamsize>((end - begin) * kRecord));
       }
+    });
+  } catch (...) {
+    try {
+      visibility.get();  // it reads `points`: wait before unwinding
+    } catch (...) {
     }
-  });
+    throw;
+  }
+  visibility.get();
 }
 
 void WriteFusedPly(const std::string& path, const std::vector<FusedPoint>& points) {

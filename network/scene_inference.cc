@@ -124,7 +124,8 @@ void SceneInferenceOptions::Check() const {
   MVS2_CHECK(!checkpoint_path.empty(), "SceneInferenceOptions.checkpoint_path is empty: the network needs weights");
   MVS2_CHECK(num_depths == 0 || num_depths >= 2,
              "SceneInferenceOptions.num_depths must be 0 (the checkpoint's) or at least 2, got " << num_depths);
-  MVS2_CHECK(num_views >= 1, "SceneInferenceOptions.num_views must be at least 1, got " << num_views);
+  MVS2_CHECK(num_views >= 0, "SceneInferenceOptions.num_views must be 0 (the checkpoint's) or at least 1, got "
+                                 << num_views);
   MVS2_CHECK(feature_cache_bytes >= -1,
              "SceneInferenceOptions.feature_cache_bytes must be -1 (auto) or >= 0, got " << feature_cache_bytes);
   MVS2_CHECK(plane_chunk >= 0, "SceneInferenceOptions.plane_chunk must be >= 0, got " << plane_chunk);
@@ -150,6 +151,11 @@ SceneInference::SceneInference(const SceneInferenceOptions& options) : impl_(new
   impl_->device = ResolveDevice(options.device);
   SetTorchThreads(options.num_threads);
   impl_->model = LoadModel(options.checkpoint_path, impl_->device, options.num_depths);
+  // 0: the sources of the groups the weights were trained on. More hurt the shipped weights (trained with
+  // N = 3): on the held-out scenes of bench/run_depth_bench.sh, Abs Rel 0.064 with 2 sources, 0.115 with 4.
+  if (impl_->options.num_views == 0) {
+    impl_->options.num_views = std::max(1, static_cast<int>(impl_->model->options().num_views) - 1);
+  }
   const int64_t budget = impl_->BudgetBytes();
   if (options.feature_cache_bytes >= 0) {
     impl_->cache_bytes = options.feature_cache_bytes;

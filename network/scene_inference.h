@@ -35,8 +35,9 @@ struct SceneInferenceOptions {
   int num_threads = -1;
   // Planes per reference; 0 = the checkpoint's.
   int num_depths = 0;
-  // Sources per reference: the first num_views of View::neighbors.
-  int num_views = 4;
+  // Sources per reference: the first num_views of View::neighbors; 0 = the checkpoint's group size minus one
+  // (2 for the shipped weights).
+  int num_views = 0;
   // Memory for the network in GB (feature cache + cost volume + 3D U-Net); <= 0 = no limit.
   double memory_budget_gb = 4.0;
   // Bytes of the feature cache; -1 = an eighth of the budget (unlimited without a budget); 0 = no cache.

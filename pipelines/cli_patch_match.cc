@@ -28,7 +28,7 @@ int RunPatchMatchStereoCommand(int argc, char** argv) {
     ("PatchMatchStereo.geom_consistency", po::value(&options.geom_consistency)->default_value(true),
      "also write the geometric maps (cross-view consistency)")
     ("num_depths", po::value(&options.num_depths)->default_value(options.num_depths), "depth planes; 0 = the checkpoint's")
-    ("num_views", po::value(&options.num_views)->default_value(options.num_views), "source views per reference")
+    ("num_views", po::value(&options.num_views)->default_value(options.num_views), "source views per reference; 0 = the checkpoint's group size minus one")
     ("weights", po::value(&options.weights), "network checkpoint (default: network/default_weights.h)")
     ("device", po::value(&options.device)->default_value(options.device), "cpu | cuda | cuda:K")
     ("num_threads", po::value(&options.num_threads)->default_value(options.num_threads), "-1 = all cores")

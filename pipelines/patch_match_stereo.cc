@@ -35,7 +35,8 @@ void PatchMatchStereoOptions::Check() const {
              "patch_match_stereo: --PatchMatchStereo.max_image_size must be -1 or at least 16, got " << max_image_size);
   MVS2_CHECK(num_depths == 0 || num_depths >= 2,
              "patch_match_stereo: --num_depths must be 0 (the checkpoint's) or at least 2, got " << num_depths);
-  MVS2_CHECK(num_views >= 1, "patch_match_stereo: --num_views must be at least 1, got " << num_views);
+  MVS2_CHECK(num_views >= 0, "patch_match_stereo: --num_views must be 0 (the checkpoint's) or at least 1, got "
+                                 << num_views);
   MVS2_CHECK(adapt_iters >= 0, "patch_match_stereo: --adapt_iters must not be negative, got " << adapt_iters);
   MVS2_CHECK(num_threads == -1 || num_threads >= 1,
              "patch_match_stereo: --num_threads must be -1 (all cores) or at least 1, got " << num_threads);

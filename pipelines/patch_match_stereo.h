@@ -28,8 +28,9 @@ struct PatchMatchStereoOptions {
   bool geom_consistency = true;
   // Depth planes; 0 = the checkpoint's.
   int num_depths = 0;
-  // Source views per reference (its best neighbours from the view selection / patch-match.cfg).
-  int num_views = 4;
+  // Source views per reference (its best neighbours from the view selection / patch-match.cfg); 0 = the
+  // checkpoint's group size minus one (2 for the shipped weights, which more sources make worse).
+  int num_views = 0;
   // Checkpoint; empty = the default weights (network/default_weights.h).
   std::string weights;
   std::string device = "cpu";

@@ -41,20 +41,23 @@ namespace mvs2 {
 QualityPreset GetQualityPreset(const std::string& name) {
   QualityPreset preset;
   preset.name = name;
+  // Sources: the weights' own group size (num_views 0). D: on the held-out scenes of bench/run_depth_bench.sh
+  // (sources 2) the shipped weights, trained at D = 48, score Abs Rel 0.076 / 0.065 / 0.061 / 0.064 at D = 48 /
+  // 64 / 96 / 128, and 4 sources instead of 2 nearly double the error (docs/BENCHMARKS.md, "Depth").
   if (name == "fast") {
     preset.max_image_size = 800;
     preset.num_depths = 64;
-    preset.num_views = 2;
+    preset.num_views = 0;
     preset.fusion.min_num_pixels = 2;
   } else if (name == "default") {
     preset.max_image_size = 1600;
-    preset.num_depths = 128;
-    preset.num_views = 4;
+    preset.num_depths = 96;
+    preset.num_views = 0;
     preset.fusion.min_num_pixels = 3;
   } else if (name == "high") {
     preset.max_image_size = 2400;
-    preset.num_depths = 192;
-    preset.num_views = 6;
+    preset.num_depths = 128;
+    preset.num_views = 0;
     preset.fusion.min_num_pixels = 3;
     preset.fusion.max_reproj_error = 1.0;
     preset.filters.sor_neighbors = 16;
@@ -351,7 +354,8 @@ void Pipeline::CheckOptions() {
   MVS2_CHECK(p.max_image_size == -1 || p.max_image_size >= 32,
              "--max_image_size must be -1 (keep) or at least 32, got " << p.max_image_size);
   MVS2_CHECK(p.num_depths >= 2, "--num_depths must be at least 2, got " << p.num_depths);
-  MVS2_CHECK(p.num_views >= 1, "--num_views must be at least 1, got " << p.num_views);
+  MVS2_CHECK(p.num_views >= 0, "--num_views must be 0 (the weights' group size minus one) or at least 1, got "
+                                   << p.num_views);
   MVS2_CHECK(o.num_threads == -1 || o.num_threads >= 1, "--threads must be -1 or positive, got " << o.num_threads);
   MVS2_CHECK(o.adapt_iters >= 0, "--adapt_iters must not be negative, got " << o.adapt_iters);
   MVS2_CHECK(o.min_registered_images >= 3, "min_registered_images must be at least 3, got " << o.min_registered_images);

@@ -29,8 +29,8 @@ namespace mvs2 {
 struct QualityPreset {
   std::string name;
   int max_image_size = 1600;  // image_undistorter's longest side
-  int num_depths = 128;       // depth planes of the network
-  int num_views = 4;          // source views per reference
+  int num_depths = 96;        // depth planes of the network
+  int num_views = 0;          // source views per reference; 0 = the weights' group size minus one
   fusion::FusionOptions fusion;
   fusion::PointFilterOptions filters;
 };

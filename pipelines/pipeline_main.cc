@@ -46,7 +46,7 @@ int main(int argc, char** argv) {
      "preset: fast | default | high (sets the four options below; explicit values win)")
     ("max_image_size", po::value<int>(), "longest image side for depth (undistorter downscales); -1 = keep")
     ("num_depths", po::value<int>(), "depth planes of the network")
-    ("num_views", po::value<int>(), "source views per reference image")
+    ("num_views", po::value<int>(), "source views per reference image; 0 = the weights' group size minus one (the presets' choice)")
     ("min_num_pixels", po::value<int>(), "fusion: views that must agree on a point")
     ("weights", po::value(&options.weights), "network checkpoint (default: models/mvs2_default.pt, $MVS2_WEIGHTS)")
     ("device", po::value(&options.device)->default_value(options.device), "cpu | cuda")
