@@ -17,3 +17,9 @@ add_dependencies(fusion_bench mvs2)
 add_executable(depth_bench depth_bench.cc)
 target_link_libraries(depth_bench PRIVATE mvs2_pipelines mvs2_network Boost::program_options)
 mvs2_target_warnings(depth_bench)
+
+# bench/scene_tools: exact Middlebury cameras as a COLMAP model, and the fraction of a cloud inside a box, for
+# bench/run_pipeline_bench.sh (issue 8).
+add_executable(scene_tools scene_tools.cc)
+target_link_libraries(scene_tools PRIVATE mvs2_colmap_plugin)
+mvs2_target_warnings(scene_tools)

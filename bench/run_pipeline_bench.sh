@@ -1,0 +1,174 @@
+#!/usr/bin/env bash
+# The pipeline benchmark of issue 8: `mvs2-pipeline` on the real scenes of ../shared/data from their raw photos
+# (real SfM: templeSparseRing, dinoSparseRing, sceaux_castle), with time per stage, peak memory, points, the
+# fraction of points inside the published bounding box (Middlebury: the result is moved into the exact
+# cameras' frame with --align_to) and the report's two previews; then a synthetic scene with ground truth at
+# each quality preset (fast, default, high), scored by `mvs2 eval cloud`.
+#
+# Usage:
+#   bench/run_pipeline_bench.sh [--docs docs/BENCHMARKS.md] [--only real|synth] [--scenes "temple dino sceaux"]
+# Environment:
+#   MVS2_BUILD_DIR   build folder with pipelines/mvs2, pipelines/mvs2-pipeline, bench/scene_tools (default build/)
+#   MVS2_BENCH_WORK  scratch folder (default $MVS2_BUILD_DIR/pipeline_bench); reruns resume (the pipeline's own
+#                    stage records), so delete it to time everything again
+#   MVS2_DATA        the shared data (default ../shared/data beside the checkout)
+#   MVS2_THREADS     threads (default 2)
+# The scenes that are absent are skipped with a message. About 10-15 minutes on 2 quiet cores.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+build="${MVS2_BUILD_DIR:-$root/build}"
+work="${MVS2_BENCH_WORK:-$build/pipeline_bench}"
+data="${MVS2_DATA:-$root/../shared/data}"
+threads="${MVS2_THREADS:-2}"
+docs=""
+only=""
+scenes="temple dino sceaux"
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --docs) docs="$2"; shift 2 ;;
+    --only) only="$2"; shift 2 ;;
+    --scenes) scenes="$2"; shift 2 ;;
+    *) echo "run_pipeline_bench: unknown argument '$1'" >&2; exit 2 ;;
+  esac
+done
+pipeline="$build/pipelines/mvs2-pipeline"
+mvs2="$build/pipelines/mvs2"
+tools="$build/bench/scene_tools"
+for exe in "$pipeline" "$mvs2" "$tools"; do
+  [ -x "$exe" ] || { echo "run_pipeline_bench: $exe not found: build mvs2, mvs2-pipeline and scene_tools (MVS2_BUILD_DIR)" >&2; exit 1; }
+done
+mkdir -p "$work"
+machine="$(nproc)-core $(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //'), $(. /etc/os-release && echo "$PRETTY_NAME")"
+today="$(date +%Y-%m-%d)"
+
+# The stage line of a pipeline summary: its time ("53.2 s", "1 min 34 s").
+stage_time() {  # LOG STAGE
+  awk -v s="$2" '$1 == s && ($2 == "ran" || $2 == "skipped") {
+    line = $0; sub(/^ *[a-z]+ +(ran|skipped) +/, "", line); split(line, parts, "  "); print parts[1]; exit }' "$1"
+}
+summary_field() {  # LOG REGEX -> the rest of the matching summary line
+  grep -m1 -E "$2" "$1" | sed -E "s/$2//"
+}
+# The two previews of OUT/report.html as PNG files.
+extract_previews() {  # REPORT PREFIX
+  local k
+  for k in 0 1; do
+    grep -o "class=\"preview preview$k\"[^>]*" "$1" | sed -E 's/.*base64,([^"]*)".*/\1/' | base64 -d > "$2_preview$k.png"
+  done
+}
+
+real_rows=()
+if [ "$only" != "synth" ]; then
+  for scene in $scenes; do
+    case "$scene" in
+      temple) dir="$data/templeSparseRing"; par="templeSR_par.txt"; bbox="-0.073568 0.021728 -0.012445 0.028855 0.181892 0.062736" ;;
+      dino) dir="$data/dinoSparseRing"; par="dinoSR_par.txt"; bbox="-0.061897 -0.018874 -0.057845 0.010897 0.068227 0.015495" ;;
+      sceaux) dir="$data/sceaux_castle/images"; par=""; bbox="" ;;
+      *) echo "run_pipeline_bench: unknown scene '$scene' (temple, dino, sceaux)" >&2; exit 2 ;;
+    esac
+    if [ ! -d "$dir" ]; then
+      echo "run_pipeline_bench: $dir not found, skipping $scene (the shared data is not on this machine)"
+      continue
+    fi
+    out="$work/$scene"
+    args=(--threads "$threads")
+    if [ -n "$par" ]; then
+      "$tools" middlebury_model "$dir/$par" 640 480 "$work/${scene}_exact"
+      args+=(--align_to "$work/${scene}_exact")
+    fi
+    echo "run_pipeline_bench: $scene: mvs2-pipeline $dir $out ${args[*]}"
+    log="$work/$scene.log"
+    if ! "$pipeline" "$dir" "$out" "${args[@]}" > "$log" 2>&1; then
+      cat "$log"
+      error="$(grep -m1 '^error: ' "$log" | sed -E 's/^error: mvs2-pipeline: [^ ]+ //; s/\|/\\|/g')"
+      real_rows+=("| $scene | failed: ${error:0:300} | | | | | | | | |")
+      continue
+    fi
+    cat "$log"
+    images="$(summary_field "$log" '^  images: +')"
+    points="$(summary_field "$log" '^  points: +' | awk '{print $1}')"
+    total="$(summary_field "$log" '^  total: +')"
+    inside="-"
+    if [ -n "$bbox" ]; then
+      # shellcheck disable=SC2086
+      inside="$("$tools" bbox_fraction "$out/fused.ply" $bbox | awk '{printf "%.1f%%", 100 * $6}')"
+    fi
+    real_rows+=("| $scene | $images | $(stage_time "$log" sfm) | $(stage_time "$log" align) | $(stage_time "$log" depth) | $(stage_time "$log" fusion) | $(stage_time "$log" report) | $total | $points | $inside |")
+    if [ -n "$docs" ]; then
+      mkdir -p "$root/docs/benchmarks"
+      extract_previews "$out/report.html" "$root/docs/benchmarks/$scene"
+    fi
+  done
+fi
+
+synth_rows=()
+if [ "$only" != "real" ]; then
+  scene_dir="$work/synth_scene"
+  [ -f "$scene_dir/scene.json" ] || "$mvs2" synth --out "$scene_dir"
+  for quality in fast default high; do
+    out="$work/synth_$quality"
+    echo "run_pipeline_bench: synthetic scene, --quality $quality"
+    "$pipeline" "$scene_dir/images" "$out" --quality "$quality" --sparse "$scene_dir/sparse" --threads "$threads" \
+      2>&1 | tee "$work/synth_$quality.log"
+    "$mvs2" eval cloud --gt "$scene_dir/gt/points.ply" --pred "$out/fused.ply" --bbox "$scene_dir/scene.json" \
+      --json "$out/eval_cloud.json" > "$work/synth_$quality.eval.log"
+    json="$out/eval_cloud.json"
+    acc="$(grep -m1 '"accuracy"' "$json" | sed -E 's/.*"mean": ([0-9.e+-]+).*/\1/')"
+    compl="$(grep -m1 '"completeness"' "$json" | sed -E 's/.*"mean": ([0-9.e+-]+).*/\1/')"
+    scores="$(grep '"tau_fraction"' "$json" | sed -E 's/.*"precision": ([0-9.e+-]+), "recall": ([0-9.e+-]+), "fscore": ([0-9.e+-]+).*/\1 \2 \3/' |
+      awk '{printf "%s%.2f / %.2f / %.2f", (NR > 1 ? " | " : ""), $1, $2, $3}')"
+    log="$work/synth_$quality.log"
+    points="$(summary_field "$log" '^  points: +' | awk '{print $1}')"
+    synth_rows+=("| $quality | $(stage_time "$log" depth) | $(stage_time "$log" fusion) | $points | $(printf '%.4f' "$acc") | $(printf '%.4f' "$compl") | $scores |")
+  done
+fi
+
+section="$(
+  echo "## Pipeline: mvs2-pipeline on real and synthetic scenes"
+  echo
+  echo "Machine: $machine; date $today; command \`bench/run_pipeline_bench.sh${docs:+ --docs $docs}${only:+ --only $only}\` (MVS2_THREADS=$threads, default weights)."
+  if [ ${#real_rows[@]} -gt 0 ]; then
+    echo
+    echo "Real photos, raw flow (colmap SfM on the photos, default preset). The Middlebury results are moved into the"
+    echo "frame of the exact cameras (\`--align_to\`, a model written from \`*_par.txt\`) so that the published"
+    echo "bounding box applies; \"in box\" is the fraction of fused points inside it (Middlebury withholds the"
+    echo "ground truth itself). Times as the pipeline's summary prints them; total includes every stage."
+    echo
+    echo "| scene | images | sfm | align | depth | fusion | report | total, peak memory | points | in box |"
+    echo "|---|---|---|---|---|---|---|---|---|---|"
+    printf '%s\n' "${real_rows[@]}"
+    echo
+    for scene in $scenes; do
+      [ -f "$root/docs/benchmarks/${scene}_preview0.png" ] && [ -n "$docs" ] &&
+        echo "![$scene, first preview](benchmarks/${scene}_preview0.png) ![$scene, second preview](benchmarks/${scene}_preview1.png)"
+    done
+  fi
+  if [ ${#synth_rows[@]} -gt 0 ]; then
+    echo
+    echo "Synthetic scene (\`mvs2 synth\` defaults: 16 views at 640x480 on a ring) with its exact cameras"
+    echo "(\`--sparse\`, so that the presets differ only in the dense stages), scored by \`mvs2 eval cloud\` inside the"
+    echo "scene's evaluation box; accuracy and completeness are mean distances in scene units (box diagonal 4.9);"
+    echo "each tau column is precision / recall / F-score at that fraction of the diagonal."
+    echo
+    echo "| preset | depth | fusion | points | accuracy | completeness | tau 0.2% | tau 0.5% | tau 1% | tau 2% |"
+    echo "|---|---|---|---|---|---|---|---|---|---|"
+    printf '%s\n' "${synth_rows[@]}"
+  fi
+)"
+echo
+echo "$section"
+if [ -n "$docs" ]; then
+  heading="## Pipeline: mvs2-pipeline on real and synthetic scenes"
+  tmp="$(mktemp)"
+  # Replace the section (up to the next "## " heading) or append it.
+  printf '%s\n' "$section" > "$tmp.section"
+  awk -v heading="$heading" -v file="$tmp.section" '
+    BEGIN { while ((getline line < file) > 0) section = section line "\n" }
+    $0 == heading { printf "%s", section; skip = 1; done = 1; next }
+    skip && /^## / { skip = 0; print "" }
+    !skip { print }
+    END { if (!done) printf "\n%s", section }' "$docs" > "$tmp"
+  mv "$tmp" "$docs"
+  rm -f "$tmp.section"
+  echo "run_pipeline_bench: wrote the section to $docs"
+fi
