@@ -46,6 +46,11 @@ stage_time() {  # LOG STAGE
   awk -v s="$2" '$1 == s && ($2 == "ran" || $2 == "skipped") {
     line = $0; sub(/^ *[a-z]+ +(ran|skipped) +/, "", line); split(line, parts, "  "); print parts[1]; exit }' "$1"
 }
+# Seconds of such a time.
+to_seconds() {
+  awk '{ s = 0; for (i = 1; i < NF; i++) { if ($(i+1) == "h") s += 3600 * $i; else if ($(i+1) == "min") s += 60 * $i;
+         else if ($(i+1) == "s") s += $i } printf "%.1f", s }' <<< "$1"
+}
 summary_field() {  # LOG REGEX -> the rest of the matching summary line
   grep -m1 -E "$2" "$1" | sed -E "s/$2//"
 }
@@ -80,7 +85,8 @@ if [ "$only" != "synth" ]; then
     log="$work/$scene.log"
     if ! "$pipeline" "$dir" "$out" "${args[@]}" > "$log" 2>&1; then
       cat "$log"
-      error="$(grep -m1 '^error: ' "$log" | sed -E 's/^error: mvs2-pipeline: [^ ]+ //; s/\|/\\|/g')"
+      error="$(grep -m1 '^error: ' "$log" | sed -E 's/^error: mvs2-pipeline: [^ ]+ //; s/ \(log: [^)]*\)//; s/\|/\\|/g' |
+        sed "s#$data#shared/data#g")"
       real_rows+=("| $scene | failed: ${error:0:300} | | | | | | | | |")
       continue
     fi
@@ -93,8 +99,15 @@ if [ "$only" != "synth" ]; then
       # shellcheck disable=SC2086
       inside="$("$tools" bbox_fraction "$out/fused.ply" $bbox | awk '{printf "%.1f%%", 100 * $6}')"
     fi
-    real_rows+=("| $scene | $images | $(stage_time "$log" sfm) | $(stage_time "$log" align) | $(stage_time "$log" depth) | $(stage_time "$log" fusion) | $(stage_time "$log" report) | $total | $points | $inside |")
-    if [ -n "$docs" ]; then
+    sum=0
+    for stage in check sfm align depth fusion report; do
+      sum="$(awk -v a="$sum" -v b="$(to_seconds "$(stage_time "$log" "$stage")")" 'BEGIN { printf "%.1f", a + b }')"
+    done
+    memory="$(sed -E 's/.*peak memory ([0-9.]+) GB \(mvs2-pipeline\), ([0-9.]+) GB.*/\1 GB \/ \2 GB/' <<< "$total")"
+    real_rows+=("| $scene | $images | $(stage_time "$log" sfm) | $(stage_time "$log" depth) | $(stage_time "$log" fusion) | $(stage_time "$log" report) | $sum s | $memory | $points | $inside |")
+    # Previews only of the Middlebury scenes (free to show with credit); sceaux_castle's photos are for internal
+    # use and are never redistributed, nor are renderings coloured from them.
+    if [ -n "$docs" ] && [ "$scene" != sceaux ]; then
       mkdir -p "$root/docs/benchmarks"
       extract_previews "$out/report.html" "$root/docs/benchmarks/$scene"
     fi
@@ -132,9 +145,10 @@ section="$(
     echo "Real photos, raw flow (colmap SfM on the photos, default preset). The Middlebury results are moved into the"
     echo "frame of the exact cameras (\`--align_to\`, a model written from \`*_par.txt\`) so that the published"
     echo "bounding box applies; \"in box\" is the fraction of fused points inside it (Middlebury withholds the"
-    echo "ground truth itself). Times as the pipeline's summary prints them; total includes every stage."
+    echo "ground truth itself). Stage times as the pipeline's summary prints them (sfm includes undistortion);"
+    echo "total is their sum; peak memory of mvs2-pipeline itself / of the largest colmap step (getrusage)."
     echo
-    echo "| scene | images | sfm | align | depth | fusion | report | total, peak memory | points | in box |"
+    echo "| scene | images | sfm | depth | fusion | report | total | peak memory | points | in box |"
     echo "|---|---|---|---|---|---|---|---|---|---|"
     printf '%s\n' "${real_rows[@]}"
     echo
@@ -142,6 +156,10 @@ section="$(
       [ -f "$root/docs/benchmarks/${scene}_preview0.png" ] && [ -n "$docs" ] &&
         echo "![$scene, first preview](benchmarks/${scene}_preview0.png) ![$scene, second preview](benchmarks/${scene}_preview1.png)"
     done
+    echo
+    echo "Previews: the report's two point-splatting renderings of fused.ply (Middlebury data by Seitz, Curless,"
+    echo "Diebel, Scharstein and Szeliski). sceaux_castle's are in its report.html only: its photos (Pierre Moulon,"
+    echo "openMVG) are for internal use, so nothing coloured from them is committed."
   fi
   if [ ${#synth_rows[@]} -gt 0 ]; then
     echo

@@ -111,7 +111,11 @@ std::vector<DepthRange> ComputeDepthRanges(const Reconstruction& model, const De
     if (has_range[i]) continue;
     MVS2_CHECK(any, "no image of the model sees " << options.min_num_points << " or more sparse points (image '"
                                                   << model.images[i].name << "' sees " << observed_counts[i]
-                                                  << "): cannot derive any depth range");
+                                                  << "): cannot derive any depth range"
+                                                  << (model.points3D.empty()
+                                                          ? " (the model has no 3D points: for known poses, "
+                                                            "triangulate them first with colmap point_triangulator)"
+                                                          : ""));
     ranges[i].depth_min = union_min;
     ranges[i].depth_max = union_max;
     ranges[i].num_points = observed_counts[i];

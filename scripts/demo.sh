@@ -15,7 +15,7 @@ start=$(date +%s)
 stamp() { echo "== demo: $* ($(( $(date +%s) - start )) s)"; }
 
 stamp "installing dependencies"
-"$root/scripts/install_deps.sh"
+"$root/scripts/install_deps.sh" --no-tests  # no test tools (GoogleTest, Chromium): less to download
 
 stamp "building mvs2 and mvs2-pipeline in $build"
 export CCACHE_BASEDIR="$root" CCACHE_NOHASHDIR=1

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages MVS2 needs to build, test and run. Idempotent: when everything is present
 # it only checks (no apt-get update, no output). Run as root or with sudo available.
+#   scripts/install_deps.sh              everything: build, run, tests and benchmarks
+#   scripts/install_deps.sh --no-tests   only what building and running mvs2 / mvs2-pipeline need (the demo)
 set -euo pipefail
 
 PACKAGES=(
@@ -8,8 +10,6 @@ PACKAGES=(
   cmake g++ make ccache pkg-config
   # core: geometry
   libeigen3-dev
-  # tests
-  libgtest-dev libgmock-dev
   # colmap_plugin: the colmap binary for SfM, undistortion and meshing; OpenCV for images; Ceres for the
   # similarity alignment of SfM models; Boost for command lines
   colmap libopencv-dev libceres-dev libboost-program-options-dev
@@ -20,11 +20,20 @@ PACKAGES=(
   libtorch-dev
   # evaluation and fusion: k-d trees, outlier removal, voxel grids
   libpcl-dev
+)
+TEST_PACKAGES=(
+  # tests
+  libgtest-dev libgmock-dev
   # benchmarks: peak memory of the programs they compare (GNU time)
   time
   # pipeline report test: loads report.html in headless Chromium
   chromium
 )
+case "${1:-}" in
+  "") PACKAGES+=("${TEST_PACKAGES[@]}") ;;
+  --no-tests) ;;
+  *) echo "install_deps: unknown argument '$1' (none or --no-tests)" >&2; exit 2 ;;
+esac
 
 missing=()
 for pkg in "${PACKAGES[@]}"; do
