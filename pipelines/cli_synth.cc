@@ -22,7 +22,6 @@ int RunSynth(int argc, char** argv) {
   po::options_description options("Options");
   // clang-format off
   options.add_options()
-      ("help,h", "print this help")
       ("out", po::value<std::string>(&out)->required(), "output folder")
       ("scene", po::value<std::string>(&o.scene)->default_value(o.scene), "objects, blocks, terrain or mesh")
       ("mesh", po::value<std::string>(&o.mesh_path), "scene mesh: the OBJ file (e.g. ../shared/data/meshes/spot/spot_triangulated.obj)")

@@ -2,6 +2,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include "colmap_plugin/dense_io.h"
@@ -17,6 +18,16 @@ namespace {
 std::string Mvs2() { return test::BuildPath("pipelines/mvs2"); }
 
 const char* const kSmall = " --views 4 --width 96 --height 72 --supersample 1 --gt_points 4000 --sparse_points 800 --quiet";
+
+// Every command of `mvs2` that runs in it (not the ones handed to mvs2-network) answers --help with its usage.
+TEST(CliSynthEval, EveryCommandPrintsItsHelp) {
+  for (const char* command : {"synth", "eval", "sfm", "view_selection", "model_info", "model_converter",
+                              "stereo_fusion"}) {
+    const test::CommandResult help = test::RunCommand(Mvs2() + " " + command + " --help");
+    EXPECT_EQ(help.exit_code, 0) << command << ": " << help.output;
+    EXPECT_THAT(help.output, ::testing::HasSubstr("Usage: mvs2 " + std::string(command))) << help.output;
+  }
+}
 
 TEST(CliSynthEval, SynthWritesTheLayoutAndEvalScoresIt) {
   test::TempDir dir;
