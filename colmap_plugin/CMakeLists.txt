@@ -3,6 +3,8 @@ find_package(Ceres REQUIRED)
 find_package(PNG REQUIRED)
 find_package(JPEG REQUIRED)
 find_package(TIFF REQUIRED)
+# The images table of colmap's database.db (known-pose triangulation, colmap_runner.h).
+find_package(SQLite3 REQUIRED)
 
 mvs2_library(mvs2_colmap_plugin
   SOURCES
@@ -16,7 +18,7 @@ mvs2_library(mvs2_colmap_plugin
     sparse_model.cc
     view_selection.cc
   PUBLIC_LIBS mvs2_core
-  PRIVATE_LIBS Ceres::ceres PNG::PNG JPEG::JPEG TIFF::TIFF)
+  PRIVATE_LIBS Ceres::ceres PNG::PNG JPEG::JPEG TIFF::TIFF SQLite::SQLite3)
 
 if(MVS2_BUILD_TESTS)
   mvs2_test(colmap_plugin_test

@@ -4,6 +4,7 @@
 #include <spawn.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
+#include <sqlite3.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -256,6 +257,132 @@ SfmResult RunSfm(const std::string& image_path, const std::string& workspace_pat
   }
   progress.Finish();
   return result;
+}
+
+std::vector<DatabaseImage> ReadDatabaseImages(const std::string& database_path) {
+  sqlite3* db = nullptr;
+  if (sqlite3_open_v2(database_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
+    const std::string message = db != nullptr ? sqlite3_errmsg(db) : "out of memory";
+    sqlite3_close(db);
+    MVS2_THROW(database_path << ": cannot open the COLMAP database (" << message << ")");
+  }
+  sqlite3_stmt* statement = nullptr;
+  std::vector<DatabaseImage> images;
+  std::string error;
+  if (sqlite3_prepare_v2(db, "SELECT image_id, name, camera_id FROM images ORDER BY image_id", -1, &statement,
+                         nullptr) != SQLITE_OK) {
+    error = sqlite3_errmsg(db);
+  } else {
+    int rc;
+    while ((rc = sqlite3_step(statement)) == SQLITE_ROW) {
+      DatabaseImage image;
+      image.image_id = static_cast<uint32_t>(sqlite3_column_int64(statement, 0));
+      const unsigned char* name = sqlite3_column_text(statement, 1);
+      image.name = name != nullptr ? reinterpret_cast<const char*>(name) : "";
+      image.camera_id = static_cast<uint32_t>(sqlite3_column_int64(statement, 2));
+      images.push_back(image);
+    }
+    if (rc != SQLITE_DONE) error = sqlite3_errmsg(db);
+  }
+  sqlite3_finalize(statement);
+  sqlite3_close(db);
+  MVS2_CHECK(error.empty(), database_path << ": cannot read the images table of the COLMAP database (" << error << ")");
+  return images;
+}
+
+std::string TriangulateKnownPoses(const std::string& image_path, const std::string& model_path,
+                                  const std::string& work_dir, const SfmOptions& options) {
+  options.Check();
+  const std::string binary = FindColmapBinary(options.colmap_binary);
+  const Reconstruction given = ReadSparseModel(model_path);
+  MVS2_CHECK(given.images.size() >= 2, model_path << ": triangulation needs at least 2 images, the model has "
+                                                  << given.images.size());
+  std::error_code ec;
+  fs::remove_all(work_dir, ec);  // a stale database would make feature_extractor skip images
+  MVS2_CHECK(!ec, work_dir << ": cannot clear the previous triangulation: " << ec.message());
+  const fs::path work(work_dir);
+  const std::string known = (work / "known").string(), triangulated = (work / "triangulated").string();
+  const std::string database = (work / "database.db").string(), list = (work / "image_list.txt").string();
+  const std::string log_dir = (work / "logs").string();
+  CreateDirectories(known);
+  CreateDirectories(triangulated);
+  CreateDirectories(log_dir);
+
+  std::vector<const Image*> by_name;
+  for (const Image& image : given.images) by_name.push_back(&image);
+  std::sort(by_name.begin(), by_name.end(), [](const Image* a, const Image* b) { return a->name < b->name; });
+  std::ostringstream names;
+  for (const Image* image : by_name) names << image->name << "\n";
+  WriteFileAtomic(list, [&](std::ostream& out) { out << names.str(); });
+
+  const std::string threads = std::to_string(options.num_threads);
+  const bool exhaustive = options.matcher == "exhaustive" ||
+                          (options.matcher == "auto" && static_cast<int>(by_name.size()) <= options.exhaustive_max_images);
+  struct Step {
+    std::string name;
+    std::vector<std::string> args;
+  };
+  std::vector<Step> steps;
+  steps.push_back({"feature_extractor",
+                   {"--database_path", database, "--image_path", image_path, "--image_list_path", list,
+                    "--ImageReader.camera_model", "PINHOLE", "--ImageReader.single_camera", "0",
+                    "--SiftExtraction.use_gpu", "0", "--SiftExtraction.num_threads", threads,
+                    "--SiftExtraction.max_num_features", std::to_string(options.max_num_features)}});
+  if (exhaustive) {
+    steps.push_back({"exhaustive_matcher",
+                     {"--database_path", database, "--SiftMatching.use_gpu", "0", "--SiftMatching.num_threads",
+                      threads}});
+  } else {
+    steps.push_back({"sequential_matcher",
+                     {"--database_path", database, "--SiftMatching.use_gpu", "0", "--SiftMatching.num_threads",
+                      threads, "--SequentialMatching.overlap", std::to_string(options.sequential_overlap)}});
+  }
+  steps.push_back({"point_triangulator",
+                   {"--database_path", database, "--image_path", image_path, "--input_path", known,
+                    "--output_path", triangulated, "--Mapper.num_threads", threads,
+                    "--Mapper.ba_refine_focal_length", "0", "--Mapper.ba_refine_principal_point", "0",
+                    "--Mapper.ba_refine_extra_params", "0"}});
+  Progress progress("triangulation", steps.size(), options.progress);
+  for (size_t s = 0; s < steps.size(); ++s) {
+    if (steps[s].name == "point_triangulator") {
+      // The model as the database numbers it: the extractor assigns ids in the order its threads finish, one
+      // camera per image; the 2D points come from the database.
+      Reconstruction renumbered;
+      for (const DatabaseImage& entry : ReadDatabaseImages(database)) {
+        const Image* original = nullptr;
+        for (const Image* image : by_name) {
+          if (image->name == entry.name) original = image;
+        }
+        MVS2_CHECK(original != nullptr, database << ": image '" << entry.name << "' is not in " << model_path);
+        renumbered.cameras[entry.camera_id] = given.cameras.at(original->camera_id);
+        Image image;
+        image.image_id = entry.image_id;
+        image.camera_id = entry.camera_id;
+        image.name = entry.name;
+        image.pose = original->pose;
+        renumbered.images.push_back(image);
+      }
+      MVS2_CHECK(renumbered.images.size() == by_name.size(),
+                 database << ": feature_extractor stored " << renumbered.images.size() << " of the "
+                          << by_name.size() << " images of " << model_path << " (log: " << log_dir << ")");
+      WriteSparseModel(renumbered, known, ModelFormat::kText);
+    }
+    std::ostringstream log_name;
+    log_name << std::setw(2) << std::setfill('0') << s + 1 << "_" << steps[s].name << ".log";
+    steps[s].args.insert(steps[s].args.begin(), {"--log_to_stderr", "1"});
+    RunColmapStep(binary, steps[s].name, steps[s].args, (fs::path(log_dir) / log_name.str()).string());
+    progress.Step(steps[s].name);
+  }
+  progress.Finish();
+
+  const Reconstruction result = ReadSparseModel(triangulated);
+  MVS2_CHECK(!result.points3D.empty(), model_path << ": colmap point_triangulator found no 3D point for the given "
+                                                  << "poses (do the images overlap, are the poses right?); logs: "
+                                                  << log_dir);
+  MVS2_CHECK(result.images.size() == by_name.size(),
+             model_path << ": colmap point_triangulator kept " << result.images.size() << " of " << by_name.size()
+                        << " images (logs: " << log_dir << ")");
+  return triangulated;
 }
 
 std::string FormatSfmResult(const SfmResult& result) {

@@ -100,6 +100,26 @@ struct SfmResult {
 // Throws when a step fails or the mapper registers nothing.
 SfmResult RunSfm(const std::string& image_path, const std::string& workspace_path, const SfmOptions& options);
 
+// The images table of a COLMAP database (database.db): id, name and camera of every image, by id.
+struct DatabaseImage {
+  uint32_t image_id = 0;
+  std::string name;
+  uint32_t camera_id = 0;
+};
+std::vector<DatabaseImage> ReadDatabaseImages(const std::string& database_path);
+
+// A model with known cameras and poses but no 3D points (poses from a rig, a robot, a benchmark's exact
+// cameras) gets its points as in COLMAP's FAQ "reconstruct sparse model from known camera poses": features and
+// matches of its images into work_dir/database.db, then `colmap point_triangulator` with the poses and
+// intrinsics held. COLMAP pairs the model's images with the database's by id (and checks the names), so the
+// model is first rewritten into work_dir/known/ with the database's image and camera ids (feature_extractor,
+// one camera per image, numbers images in the order its threads finish them). The result,
+// the given poses with triangulated points, is written to work_dir/triangulated/ and its path returned; logs go
+// to work_dir/logs/. Throws when a step fails or no point is triangulated. Only image_path, colmap_binary,
+// matcher, exhaustive_max_images, sequential_overlap, max_num_features and num_threads of `options` are used.
+std::string TriangulateKnownPoses(const std::string& image_path, const std::string& model_path,
+                                  const std::string& work_dir, const SfmOptions& options);
+
 // One line per fact: models, registered and dropped images, time per step.
 std::string FormatSfmResult(const SfmResult& result);
 

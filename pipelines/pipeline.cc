@@ -582,10 +582,32 @@ void Pipeline::RunUndistortStage(StageRecord* record) {
   std::sort(registered.begin(), registered.end());
   std::vector<std::string> dropped;
   std::set_difference(images_.begin(), images_.end(), registered.begin(), registered.end(), std::back_inserter(dropped));
+  // Known poses without 3D points: the depth ranges and the view selection need points, so they are
+  // triangulated first with the poses held (colmap point_triangulator), as COLMAP's FAQ does it.
+  std::string undistort_from = model_path;
+  std::string triangulated_note;
+  if (model.points3D.empty()) {
+    colmap::SfmOptions sfm;
+    sfm.colmap_binary = settings_.colmap;
+    sfm.matcher = options_.matcher;
+    sfm.num_threads = options_.num_threads;
+    if (!options_.verbose) sfm.progress.stream = &null_;
+    try {
+      undistort_from = colmap::TriangulateKnownPoses(options_.image_path, model_path,
+                                                     (fs::path(out_) / "sfm" / "known_poses").string(), sfm);
+    } catch (const Error& e) {
+      throw Error("--sparse " + model_path + ": the model has no 3D points and triangulating them failed: " +
+                  FirstLine(e.what()));
+    }
+    const size_t points = colmap::ReadSparseModel(undistort_from).points3D.size();
+    triangulated_note = ", " + std::to_string(points) + " points triangulated with its poses held";
+    Note("--sparse " + model_path + " has no 3D points: " + std::to_string(points) +
+         " triangulated from the photos with its poses and cameras held (colmap point_triangulator)");
+  }
   const std::string log_path = (fs::path(out_) / ".mvs2" / "logs" / "image_undistorter.log").string();
   try {
     colmap::RunColmapStep(settings_.colmap, "image_undistorter",
-                          {"--log_to_stderr", "1", "--image_path", options_.image_path, "--input_path", model_path,
+                          {"--log_to_stderr", "1", "--image_path", options_.image_path, "--input_path", undistort_from,
                            "--output_path", out_, "--output_type", "COLMAP", "--max_image_size",
                            std::to_string(settings_.preset.max_image_size)},
                           log_path);
@@ -594,7 +616,8 @@ void Pipeline::RunUndistortStage(StageRecord* record) {
   }
   record->results["registered"] = Join(registered, "\t");
   record->results["dropped"] = Join(dropped, "\t");
-  record->results["detail"] = std::to_string(registered.size()) + " images of the given model undistorted";
+  record->results["detail"] =
+      std::to_string(registered.size()) + " images of the given model undistorted" + triangulated_note;
   RestoreRegistration(*record);
 }
 

@@ -192,6 +192,43 @@ TEST_F(PipelineTest, RunsEveryStageFromASparseModelAndResumes) {
   EXPECT_EQ(ReadBytes(out + "/fused.ply"), fused);
 }
 
+// Known poses without 3D points (a rig, a benchmark's exact cameras): the points are triangulated with the
+// poses held (colmap point_triangulator), so depth ranges and view selection work, and the poses are kept.
+TEST_F(PipelineTest, AModelWithoutPointsIsTriangulatedWithItsPosesHeld) {
+  test::TempDir tmp;
+  // The suite's scene (6 views 60 degrees apart at 160x120) has too few SIFT matches to triangulate from.
+  synth::SynthOptions options;
+  options.num_views = 12;
+  options.width = 320;
+  options.height = 240;
+  options.supersample = 1;
+  options.num_gt_points = 1000;
+  options.occlusion_neighbors = 0;
+  options.num_threads = 2;
+  options.verbose = false;
+  synth::WriteSynthScene(synth::RenderScene(options), tmp / "scene");
+  colmap::Reconstruction model = colmap::ReadSparseModel(tmp / "scene/sparse");
+  ASSERT_FALSE(model.points3D.empty());
+  model.points3D.clear();
+  for (colmap::Image& image : model.images) image.points2D.clear();
+  const std::string poses_only = tmp / "poses_only";
+  colmap::WriteSparseModel(model, poses_only, colmap::ModelFormat::kText);
+  const std::string out = tmp / "out";
+  const test::CommandResult run =
+      Pipeline(tmp / "scene/images", out, "--sparse " + Quote(poses_only) + " --stop_after depth");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find("points triangulated with its poses held"), std::string::npos) << run.output;
+  const colmap::Reconstruction result = colmap::ReadSparseModel(out + "/sparse");
+  EXPECT_GT(result.points3D.size(), 50u);
+  ASSERT_EQ(result.images.size(), model.images.size());
+  for (const colmap::Image& image : model.images) {
+    const int k = result.FindImageByName(image.name);
+    ASSERT_GE(k, 0) << image.name;
+    EXPECT_LT((result.images[k].pose.center() - image.pose.center()).norm(), 1e-6) << image.name;
+  }
+  EXPECT_EQ(CountFiles(out + "/stereo/depth_maps", ".geometric.bin"), 12);
+}
+
 TEST_F(PipelineTest, AKilledRunLeavesNothingARerunTrusts) {
   test::TempDir tmp;
   const std::string reference = Reference(), out = tmp / "out";

@@ -16,6 +16,8 @@ PACKAGES=(
   # colmap_plugin: image files read and written with the codec libraries directly (image_codecs.h), so that
   # `mvs2` does not load OpenCV's imgcodecs
   libpng-dev libjpeg-dev libtiff-dev
+  # colmap_plugin: reads colmap's database.db (image ids, for triangulating known poses)
+  libsqlite3-dev
   # network: LibTorch (CPU; oneDNN for the 3D convolutions)
   libtorch-dev
   # evaluation and fusion: k-d trees, outlier removal, voxel grids
