@@ -6,7 +6,10 @@
 # each quality preset (fast, default, high), scored by `mvs2 eval cloud`.
 #
 # Usage:
-#   bench/run_pipeline_bench.sh [--docs docs/BENCHMARKS.md] [--only real|synth] [--scenes "temple dino sceaux"]
+#   bench/run_pipeline_bench.sh [--docs docs/BENCHMARKS.md] [--only real|synth]
+#                               [--scenes "temple dino sceaux temple_exact dino_exact"]
+# (NAME_exact: the Middlebury photos with their exact cameras as --sparse, no SfM: the model has no 3D points,
+# so the pipeline triangulates them with the poses held.)
 # Environment:
 #   MVS2_BUILD_DIR   build folder with pipelines/mvs2, pipelines/mvs2-pipeline, bench/scene_tools (default build/)
 #   MVS2_BENCH_WORK  scratch folder (default $MVS2_BUILD_DIR/pipeline_bench); reruns resume (the pipeline's own
@@ -22,7 +25,7 @@ data="${MVS2_DATA:-$root/../shared/data}"
 threads="${MVS2_THREADS:-2}"
 docs=""
 only=""
-scenes="temple dino sceaux"
+scenes="temple dino sceaux temple_exact dino_exact"
 while [ $# -gt 0 ]; do
   case "$1" in
     --docs) docs="$2"; shift 2 ;;
@@ -69,7 +72,9 @@ if [ "$only" != "synth" ]; then
       temple) dir="$data/templeSparseRing"; par="templeSR_par.txt"; bbox="-0.073568 0.021728 -0.012445 0.028855 0.181892 0.062736" ;;
       dino) dir="$data/dinoSparseRing"; par="dinoSR_par.txt"; bbox="-0.061897 -0.018874 -0.057845 0.010897 0.068227 0.015495" ;;
       sceaux) dir="$data/sceaux_castle/images"; par=""; bbox="" ;;
-      *) echo "run_pipeline_bench: unknown scene '$scene' (temple, dino, sceaux)" >&2; exit 2 ;;
+      temple_exact) dir="$data/templeSparseRing"; par="templeSR_par.txt"; bbox="-0.073568 0.021728 -0.012445 0.028855 0.181892 0.062736" ;;
+      dino_exact) dir="$data/dinoSparseRing"; par="dinoSR_par.txt"; bbox="-0.061897 -0.018874 -0.057845 0.010897 0.068227 0.015495" ;;
+      *) echo "run_pipeline_bench: unknown scene '$scene' (temple, dino, sceaux, temple_exact, dino_exact)" >&2; exit 2 ;;
     esac
     if [ ! -d "$dir" ]; then
       echo "run_pipeline_bench: $dir not found, skipping $scene (the shared data is not on this machine)"
@@ -78,8 +83,12 @@ if [ "$only" != "synth" ]; then
     out="$work/$scene"
     args=(--threads "$threads")
     if [ -n "$par" ]; then
-      "$tools" middlebury_model "$dir/$par" 640 480 "$work/${scene}_exact"
-      args+=(--align_to "$work/${scene}_exact")
+      exact="$work/${scene%_exact}_cameras"
+      "$tools" middlebury_model "$dir/$par" 640 480 "$exact"
+      case "$scene" in
+        *_exact) args+=(--sparse "$exact") ;;
+        *) args+=(--align_to "$exact") ;;
+      esac
     fi
     echo "run_pipeline_bench: $scene: mvs2-pipeline $dir $out ${args[*]}"
     log="$work/$scene.log"
@@ -100,14 +109,16 @@ if [ "$only" != "synth" ]; then
       inside="$("$tools" bbox_fraction "$out/fused.ply" $bbox | awk '{printf "%.1f%%", 100 * $6}')"
     fi
     sum=0
-    for stage in check sfm align depth fusion report; do
+    for stage in check sfm undistort align depth fusion report; do
       sum="$(awk -v a="$sum" -v b="$(to_seconds "$(stage_time "$log" "$stage")")" 'BEGIN { printf "%.1f", a + b }')"
     done
     memory="$(sed -E 's/.*peak memory ([0-9.]+) GB \(mvs2-pipeline\), ([0-9.]+) GB.*/\1 GB \/ \2 GB/' <<< "$total")"
-    real_rows+=("| $scene | $images | $(stage_time "$log" sfm) | $(stage_time "$log" depth) | $(stage_time "$log" fusion) | $(stage_time "$log" report) | $sum s | $memory | $points | $inside |")
+    sfm_time="$(stage_time "$log" sfm)"
+    [ -n "$sfm_time" ] || sfm_time="$(stage_time "$log" undistort)"
+    real_rows+=("| $scene | $images | $sfm_time | $(stage_time "$log" depth) | $(stage_time "$log" fusion) | $(stage_time "$log" report) | $sum s | $memory | $points | $inside |")
     # Previews only of the Middlebury scenes (free to show with credit); sceaux_castle's photos are for internal
     # use and are never redistributed, nor are renderings coloured from them.
-    if [ -n "$docs" ] && [ "$scene" != sceaux ]; then
+    if [ -n "$docs" ] && [ "$scene" != sceaux ] && [ "$scene" != temple_exact ]; then
       mkdir -p "$root/docs/benchmarks"
       extract_previews "$out/report.html" "$root/docs/benchmarks/$scene"
     fi
@@ -142,10 +153,12 @@ section="$(
   echo "Machine: $machine; date $today; command \`bench/run_pipeline_bench.sh${docs:+ --docs $docs}${only:+ --only $only}\` (MVS2_THREADS=$threads, default weights)."
   if [ ${#real_rows[@]} -gt 0 ]; then
     echo
-    echo "Real photos, raw flow (colmap SfM on the photos, default preset). The Middlebury results are moved into the"
-    echo "frame of the exact cameras (\`--align_to\`, a model written from \`*_par.txt\`) so that the published"
-    echo "bounding box applies; \"in box\" is the fraction of fused points inside it (Middlebury withholds the"
-    echo "ground truth itself). Stage times as the pipeline's summary prints them (sfm includes undistortion);"
+    echo "Real photos, default preset. temple, dino, sceaux: the raw flow (colmap SfM on the photos); the Middlebury"
+    echo "results are moved into the frame of the exact cameras (\`--align_to\`, a model written from \`*_par.txt\`)"
+    echo "so that the published bounding box applies. NAME_exact: no SfM, the exact cameras given as \`--sparse\`"
+    echo "(the model has no points: the pipeline triangulates them with the poses held). \"in box\" is the fraction"
+    echo "of fused points inside the box (Middlebury withholds the ground truth itself). Stage times as the"
+    echo "pipeline's summary prints them (sfm includes undistortion, and the triangulation for NAME_exact);"
     echo "total is their sum; peak memory of mvs2-pipeline itself / of the largest colmap step (getrusage)."
     echo
     echo "| scene | images | sfm | depth | fusion | report | total | peak memory | points | in box |"
