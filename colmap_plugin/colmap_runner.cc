@@ -43,6 +43,33 @@ bool IsExecutableFile(const std::string& path) {
   return fs::is_regular_file(path, ec) && ::access(path.c_str(), X_OK) == 0;
 }
 
+// One colmap subcommand of a driver's sequence.
+struct Step {
+  std::string name;
+  std::vector<std::string> args;
+};
+
+// The matcher SfM and the known-pose triangulation share: exhaustive for small sets, sequential above.
+Step MatcherStep(const SfmOptions& options, const std::string& database, size_t num_images) {
+  const std::string threads = std::to_string(options.num_threads);
+  const bool exhaustive = options.matcher == "exhaustive" ||
+                          (options.matcher == "auto" && static_cast<int>(num_images) <= options.exhaustive_max_images);
+  if (exhaustive) {
+    return {"exhaustive_matcher",
+            {"--database_path", database, "--SiftMatching.use_gpu", "0", "--SiftMatching.num_threads", threads}};
+  }
+  return {"sequential_matcher",
+          {"--database_path", database, "--SiftMatching.use_gpu", "0", "--SiftMatching.num_threads", threads,
+           "--SequentialMatching.overlap", std::to_string(options.sequential_overlap)}};
+}
+
+// LOG_DIR/NN_step.log, NN counting the steps from 1.
+std::string StepLogPath(const std::string& log_dir, size_t index, const std::string& step) {
+  std::ostringstream name;
+  name << std::setw(2) << std::setfill('0') << index + 1 << "_" << step << ".log";
+  return (fs::path(log_dir) / name.str()).string();
+}
+
 }  // namespace
 
 std::string FindColmapBinary(const std::string& program) {
@@ -184,28 +211,13 @@ SfmResult RunSfm(const std::string& image_path, const std::string& workspace_pat
   CreateDirectories(result.log_dir);
 
   const std::string threads = std::to_string(options.num_threads);
-  const bool exhaustive =
-      options.matcher == "exhaustive" ||
-      (options.matcher == "auto" && static_cast<int>(result.input_images.size()) <= options.exhaustive_max_images);
-  struct Step {
-    std::string name;
-    std::vector<std::string> args;
-  };
   std::vector<Step> steps;
   steps.push_back({"feature_extractor",
                    {"--database_path", database, "--image_path", image_path, "--ImageReader.camera_model",
                     options.camera_model, "--ImageReader.single_camera", options.single_camera ? "1" : "0",
                     "--SiftExtraction.use_gpu", "0", "--SiftExtraction.num_threads", threads,
                     "--SiftExtraction.max_num_features", std::to_string(options.max_num_features)}});
-  if (exhaustive) {
-    steps.push_back({"exhaustive_matcher",
-                     {"--database_path", database, "--SiftMatching.use_gpu", "0", "--SiftMatching.num_threads",
-                      threads}});
-  } else {
-    steps.push_back({"sequential_matcher",
-                     {"--database_path", database, "--SiftMatching.use_gpu", "0", "--SiftMatching.num_threads",
-                      threads, "--SequentialMatching.overlap", std::to_string(options.sequential_overlap)}});
-  }
+  steps.push_back(MatcherStep(options, database, result.input_images.size()));
   std::ostringstream ratio;
   ratio << std::setprecision(17) << options.abs_pose_min_inlier_ratio;
   steps.push_back({"mapper",
@@ -218,11 +230,7 @@ SfmResult RunSfm(const std::string& image_path, const std::string& workspace_pat
                    {"--image_path", image_path, "--input_path", "", "--output_path", workspace_path,
                     "--output_type", "COLMAP", "--max_image_size", std::to_string(options.max_image_size)}});
 
-  const auto log_path = [&](size_t s) {
-    std::ostringstream name;
-    name << std::setw(2) << std::setfill('0') << s + 1 << "_" << steps[s].name << ".log";
-    return (fs::path(result.log_dir) / name.str()).string();
-  };
+  const auto log_path = [&](size_t s) { return StepLogPath(result.log_dir, s, steps[s].name); };
   Progress progress("SfM", steps.size(), options.progress);
   for (size_t s = 0; s < steps.size(); ++s) {
     Step& step = steps[s];
@@ -316,27 +324,13 @@ std::string TriangulateKnownPoses(const std::string& image_path, const std::stri
   WriteFileAtomic(list, [&](std::ostream& out) { out << names.str(); });
 
   const std::string threads = std::to_string(options.num_threads);
-  const bool exhaustive = options.matcher == "exhaustive" ||
-                          (options.matcher == "auto" && static_cast<int>(by_name.size()) <= options.exhaustive_max_images);
-  struct Step {
-    std::string name;
-    std::vector<std::string> args;
-  };
   std::vector<Step> steps;
   steps.push_back({"feature_extractor",
                    {"--database_path", database, "--image_path", image_path, "--image_list_path", list,
                     "--ImageReader.camera_model", "PINHOLE", "--ImageReader.single_camera", "0",
                     "--SiftExtraction.use_gpu", "0", "--SiftExtraction.num_threads", threads,
                     "--SiftExtraction.max_num_features", std::to_string(options.max_num_features)}});
-  if (exhaustive) {
-    steps.push_back({"exhaustive_matcher",
-                     {"--database_path", database, "--SiftMatching.use_gpu", "0", "--SiftMatching.num_threads",
-                      threads}});
-  } else {
-    steps.push_back({"sequential_matcher",
-                     {"--database_path", database, "--SiftMatching.use_gpu", "0", "--SiftMatching.num_threads",
-                      threads, "--SequentialMatching.overlap", std::to_string(options.sequential_overlap)}});
-  }
+  steps.push_back(MatcherStep(options, database, by_name.size()));
   steps.push_back({"point_triangulator",
                    {"--database_path", database, "--image_path", image_path, "--input_path", known,
                     "--output_path", triangulated, "--Mapper.num_threads", threads,
@@ -367,10 +361,8 @@ std::string TriangulateKnownPoses(const std::string& image_path, const std::stri
                           << by_name.size() << " images of " << model_path << " (log: " << log_dir << ")");
       WriteSparseModel(renumbered, known, ModelFormat::kText);
     }
-    std::ostringstream log_name;
-    log_name << std::setw(2) << std::setfill('0') << s + 1 << "_" << steps[s].name << ".log";
     steps[s].args.insert(steps[s].args.begin(), {"--log_to_stderr", "1"});
-    RunColmapStep(binary, steps[s].name, steps[s].args, (fs::path(log_dir) / log_name.str()).string());
+    RunColmapStep(binary, steps[s].name, steps[s].args, StepLogPath(log_dir, s, steps[s].name));
     progress.Step(steps[s].name);
   }
   progress.Finish();

@@ -312,6 +312,8 @@ class Pipeline {
   std::string FingerprintPhotos(std::vector<std::string>* images, std::vector<std::string>* others);
   void CheckImages(StageRecord* record);
   void RestoreCheck(const StageRecord& record);
+  // The colmap driver's settings from the pipeline's options (SfM and the known-pose triangulation).
+  colmap::SfmOptions SfmSettings();
   void RunSfmStage(StageRecord* record);
   void RunUndistortStage(StageRecord* record);
   void RestoreRegistration(const StageRecord& record);
@@ -522,8 +524,7 @@ void Pipeline::ClearDenseWorkspace() {
   }
 }
 
-void Pipeline::RunSfmStage(StageRecord* record) {
-  ClearDenseWorkspace();
+colmap::SfmOptions Pipeline::SfmSettings() {
   colmap::SfmOptions sfm;
   sfm.colmap_binary = settings_.colmap;
   sfm.camera_model = options_.camera_model;
@@ -532,6 +533,12 @@ void Pipeline::RunSfmStage(StageRecord* record) {
   sfm.max_image_size = settings_.preset.max_image_size;
   sfm.num_threads = options_.num_threads;
   if (!options_.verbose) sfm.progress.stream = &null_;
+  return sfm;
+}
+
+void Pipeline::RunSfmStage(StageRecord* record) {
+  ClearDenseWorkspace();
+  const colmap::SfmOptions sfm = SfmSettings();
   colmap::SfmResult result;
   try {
     result = colmap::RunSfm(options_.image_path, out_, sfm);
@@ -587,14 +594,9 @@ void Pipeline::RunUndistortStage(StageRecord* record) {
   std::string undistort_from = model_path;
   std::string triangulated_note;
   if (model.points3D.empty()) {
-    colmap::SfmOptions sfm;
-    sfm.colmap_binary = settings_.colmap;
-    sfm.matcher = options_.matcher;
-    sfm.num_threads = options_.num_threads;
-    if (!options_.verbose) sfm.progress.stream = &null_;
     try {
       undistort_from = colmap::TriangulateKnownPoses(options_.image_path, model_path,
-                                                     (fs::path(out_) / "sfm" / "known_poses").string(), sfm);
+                                                     (fs::path(out_) / "sfm" / "known_poses").string(), SfmSettings());
     } catch (const Error& e) {
       throw Error("--sparse " + model_path + ": the model has no 3D points and triangulating them failed: " +
                   FirstLine(e.what()));

@@ -99,6 +99,20 @@ class PipelineTest : public ::testing::Test {
 
   static std::string Scene(const std::string& sub) { return *dir_ / ("scene/" + sub); }
 
+  // A 12-view ring scene of the tests that need real SIFT matches (the suite's 6 views are too far apart).
+  static void WriteRingScene(const std::string& dir, int width, int height, int supersample) {
+    synth::SynthOptions options;
+    options.num_views = 12;
+    options.width = width;
+    options.height = height;
+    options.supersample = supersample;
+    options.num_gt_points = 1000;
+    options.occlusion_neighbors = 0;
+    options.num_threads = 2;
+    options.verbose = false;
+    synth::WriteSynthScene(synth::RenderScene(options), dir);
+  }
+
   // mvs2-pipeline IMAGES OUT with the tiny network, 2 threads, and `extra`.
   static test::CommandResult Pipeline(const std::string& images, const std::string& out, const std::string& extra,
                                       const std::string& env = "", const std::string& weights = "tiny") {
@@ -197,16 +211,7 @@ TEST_F(PipelineTest, RunsEveryStageFromASparseModelAndResumes) {
 TEST_F(PipelineTest, AModelWithoutPointsIsTriangulatedWithItsPosesHeld) {
   test::TempDir tmp;
   // The suite's scene (6 views 60 degrees apart at 160x120) has too few SIFT matches to triangulate from.
-  synth::SynthOptions options;
-  options.num_views = 12;
-  options.width = 320;
-  options.height = 240;
-  options.supersample = 1;
-  options.num_gt_points = 1000;
-  options.occlusion_neighbors = 0;
-  options.num_threads = 2;
-  options.verbose = false;
-  synth::WriteSynthScene(synth::RenderScene(options), tmp / "scene");
+  WriteRingScene(tmp / "scene", 320, 240, 1);
   colmap::Reconstruction model = colmap::ReadSparseModel(tmp / "scene/sparse");
   ASSERT_FALSE(model.points3D.empty());
   model.points3D.clear();
@@ -413,16 +418,7 @@ TEST_F(PipelineTest, ExamplesRun) {
 // The one test with the real SfM: raw images of a small ring, plus one image that cannot be registered.
 TEST_F(PipelineTest, RealSfmFromRawImagesNamesTheImageItCannotRegister) {
   test::TempDir tmp;
-  synth::SynthOptions options;
-  options.num_views = 12;
-  options.width = 480;
-  options.height = 360;
-  options.supersample = 2;
-  options.num_gt_points = 1000;
-  options.occlusion_neighbors = 0;
-  options.num_threads = 2;
-  options.verbose = false;
-  synth::WriteSynthScene(synth::RenderScene(options), tmp / "scene");
+  WriteRingScene(tmp / "scene", 480, 360, 2);
   WriteNoiseImage(tmp / "scene/images/zz_noise.png", 480, 360, 99);
   const std::string out = tmp / "out";
   const test::CommandResult result = Pipeline(tmp / "scene/images", out,
