@@ -84,7 +84,8 @@ TORCH_MODULE(FeatureNet);
 // same function at about half the cost of this layer, and no repeated copy in memory.
 class CostInputConvImpl : public torch::nn::Module {
  public:
-  CostInputConvImpl(int64_t feature_channels, int64_t out_channels);
+  // reference_features false: the conv sees [variance, seen] only (NetworkOptions::reference_features).
+  CostInputConvImpl(int64_t feature_channels, int64_t out_channels, bool reference_features = true);
   // volume: (B, F + 1, D, h, w) variance and seen fraction; ref: (B, F, h, w). Returns (B, out, D, h, w).
   torch::Tensor forward(const torch::Tensor& volume, const torch::Tensor& ref);
   // The same conv on an explicit (B, 2F + 1, D, h, w) concatenation [variance, repeated ref, seen] (tests).
@@ -95,7 +96,8 @@ class CostInputConvImpl : public torch::nn::Module {
 
   int64_t feature_channels_;
   torch::nn::Conv3d volume_conv_{nullptr};  // over [variance, seen]
-  torch::Tensor ref_weight_;                // (out, F, 3, 3, 3): the conv's weights for the reference channels
+  bool reference_features_;
+  torch::Tensor ref_weight_;  // (out, F, 3, 3, 3): the conv's weights for the reference channels (if used)
   torch::nn::BatchNorm3d bn_{nullptr};
 };
 TORCH_MODULE(CostInputConv);
@@ -105,7 +107,7 @@ TORCH_MODULE(CostInputConv);
 // skip's size).
 class CostRegularizerImpl : public torch::nn::Module {
  public:
-  CostRegularizerImpl(int64_t feature_channels, int64_t base_channels);
+  CostRegularizerImpl(int64_t feature_channels, int64_t base_channels, bool reference_features = true);
   // volume: (B, F + 1, D, h, w) from BuildCostVolume; ref: (B, F, h, w). Returns logits (B, D, h, w).
   torch::Tensor forward(const torch::Tensor& volume, const torch::Tensor& ref);
 

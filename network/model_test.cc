@@ -96,6 +96,26 @@ TEST(CostVolumeTest, ReferenceFeaturesEnterAsIfRepeatedOverTheDepthPlanes) {
   }
 }
 
+TEST(CostVolumeTest, VarianceOnlyIgnoresTheReferenceFeatures) {
+  // The MVSNet-style ablation (Table 2 (b)): no weights for the reference channels, and their values do not
+  // change the output; it still equals a conv over the [variance, seen] channels of the concatenation.
+  torch::manual_seed(13);
+  CostInputConv conv(4, 6, /*reference_features=*/false);
+  conv->eval();
+  for (const auto& p : conv->named_parameters()) EXPECT_EQ(p.key().find("ref_weight"), std::string::npos);
+  const torch::Tensor volume = torch::randn({1, 5, 3, 6, 9});
+  const torch::Tensor out = conv->forward(volume, torch::randn({1, 4, 6, 9}));
+  EXPECT_TRUE(torch::allclose(out, conv->forward(volume, torch::randn({1, 4, 6, 9}))));
+  const torch::Tensor explicit_volume =
+      torch::cat({volume.slice(1, 0, 4), torch::randn({1, 4, 3, 6, 9}), volume.slice(1, 4, 5)}, 1);
+  EXPECT_TRUE(torch::allclose(out, conv->ForwardConcatenated(explicit_volume), 1e-4, 1e-5));
+  // With the reference features, the same volume gives another output when the reference changes.
+  CostInputConv with_ref(4, 6);
+  with_ref->eval();
+  EXPECT_FALSE(torch::allclose(with_ref->forward(volume, torch::randn({1, 4, 6, 9})),
+                               with_ref->forward(volume, torch::randn({1, 4, 6, 9}))));
+}
+
 TEST(ModelTest, RegulariserAcceptsAnySize) {
   CostRegularizer net(2, 2);
   const torch::Tensor logits = net->forward(torch::randn({1, 3, 7, 5, 9}), torch::randn({1, 2, 5, 9}));
@@ -173,10 +193,12 @@ TEST(ModelTest, StagesCanBeSwitchedOff) {
   NetworkOptions options = TinyOptions();
   options.spn_iterations = 0;
   options.guided_upsampling = false;
+  options.reference_features = false;
   MVS2Net net(options);
   for (const auto& p : net->named_parameters()) {
     EXPECT_EQ(p.key().find("spn"), std::string::npos) << p.key();
     EXPECT_EQ(p.key().find("upsampler"), std::string::npos) << p.key();
+    EXPECT_EQ(p.key().find("ref_weight"), std::string::npos) << p.key();
   }
   net->eval();
   torch::NoGradGuard no_grad;

@@ -85,7 +85,8 @@ MVS2NetImpl::MVS2NetImpl(const NetworkOptions& options) : options_(options) {
   options_.Check();
   features_ = register_module("features", FeatureNet(options_));
   regularizer_ =
-      register_module("regularizer", CostRegularizer(options_.feature_channels, options_.regularizer_channels));
+      register_module("regularizer", CostRegularizer(options_.feature_channels, options_.regularizer_channels,
+                                                      options_.reference_features));
   if (options_.spn_iterations > 0) {
     spn_ = register_module("spn", SpnRefinement(options_.guidance_channels, options_.spn_iterations));
   }

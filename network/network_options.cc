@@ -30,6 +30,7 @@ std::string NetworkOptions::ToText() const {
       << "feature_channels=" << feature_channels << "\n"
       << "guidance_channels=" << guidance_channels << "\n"
       << "regularizer_channels=" << regularizer_channels << "\n"
+      << "reference_features=" << (reference_features ? 1 : 0) << "\n"
       << "spn_iterations=" << spn_iterations << "\n"
       << "guided_upsampling=" << (guided_upsampling ? 1 : 0) << "\n";
   return out.str();
@@ -67,6 +68,8 @@ NetworkOptions NetworkOptions::FromText(const std::string& text) {
   options.feature_channels = take("feature_channels");
   options.guidance_channels = take("guidance_channels");
   options.regularizer_channels = take("regularizer_channels");
+  // Added after the first checkpoints (which all had the reference features): optional, default true.
+  if (values.count("reference_features")) options.reference_features = take("reference_features") != 0;
   options.spn_iterations = take("spn_iterations");
   options.guided_upsampling = take("guided_upsampling") != 0;
   MVS2_CHECK(values.empty(), "network options: unknown key '" << values.begin()->first << "'");

@@ -25,6 +25,9 @@ struct NetworkOptions {
   int feature_channels = 8;
   // Channels of the guidance features that drive the SPN affinities and the guided upsampling.
   int guidance_channels = 16;
+  // The paper's cost volume (section 3.1, Table 2 (b)): the reference view's own features join the variance
+  // of the warped features in the regularizer's input. false: the variance alone, as in MVSNet (the ablation).
+  bool reference_features = true;
   // Channels of the 3D U-Net at its finest scale; doubled at each of the three coarser scales.
   int regularizer_channels = 8;
   // Propagation steps of the SPN refinement; 0 disables refinement (the soft-argmin depth is upsampled).
@@ -36,7 +39,8 @@ struct NetworkOptions {
   void Check() const;
 
   // "key=value" lines, one field each, for checkpoints and logs; FromText is strict (unknown or missing key,
-  // unparsable value: error naming it) and checks the result.
+  // unparsable value: error naming it) and checks the result. Keys added after the first checkpoints were
+  // written (reference_features) take their default when missing, so older checkpoints keep loading.
   std::string ToText() const;
   static NetworkOptions FromText(const std::string& text);
 

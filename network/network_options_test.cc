@@ -14,7 +14,19 @@ TEST(NetworkOptionsTest, DefaultsPassAndTextRoundTrips) {
   options.num_depths = 48;
   options.inverse_depth = true;
   options.spn_iterations = 0;
+  options.reference_features = false;
   EXPECT_EQ(NetworkOptions::FromText(options.ToText()), options);
+}
+
+TEST(NetworkOptionsTest, CheckpointsWrittenBeforeReferenceFeaturesExistedHadThem) {
+  // The committed weights' header has no reference_features line: it reads as the paper's cost volume.
+  NetworkOptions variance_only;
+  variance_only.reference_features = false;
+  std::string text = variance_only.ToText();
+  const std::string line = "reference_features=0\n";
+  ASSERT_NE(text.find(line), std::string::npos);
+  text.erase(text.find(line), line.size());
+  EXPECT_TRUE(NetworkOptions::FromText(text).reference_features);
 }
 
 TEST(NetworkOptionsTest, BadFieldsAreNamed) {

@@ -15,22 +15,26 @@ torch::Tensor AddSkip(const torch::Tensor& up, const torch::Tensor& skip) {
 
 }  // namespace
 
-CostInputConvImpl::CostInputConvImpl(int64_t feature_channels, int64_t out_channels)
-    : feature_channels_(feature_channels) {
+CostInputConvImpl::CostInputConvImpl(int64_t feature_channels, int64_t out_channels, bool reference_features)
+    : feature_channels_(feature_channels), reference_features_(reference_features) {
   volume_conv_ = register_module(
       "volume_conv",
       torch::nn::Conv3d(torch::nn::Conv3dOptions(feature_channels + 1, out_channels, 3).padding(1).bias(false)));
-  ref_weight_ = register_parameter("ref_weight", torch::empty({out_channels, feature_channels, 3, 3, 3}));
+  if (reference_features_) {
+    ref_weight_ = register_parameter("ref_weight", torch::empty({out_channels, feature_channels, 3, 3, 3}));
+  }
   bn_ = register_module("bn", torch::nn::BatchNorm3d(out_channels));
-  // One uniform initialisation for both parts, as for a single conv over all 2F + 1 input channels.
-  const double bound = 1.0 / std::sqrt(static_cast<double>((2 * feature_channels + 1) * 27));
+  // One uniform initialisation for both parts, as for a single conv over all its input channels.
+  const int64_t in_channels = (reference_features_ ? 2 * feature_channels : feature_channels) + 1;
+  const double bound = 1.0 / std::sqrt(static_cast<double>(in_channels * 27));
   torch::NoGradGuard no_grad;
   volume_conv_->weight.uniform_(-bound, bound);
-  ref_weight_.uniform_(-bound, bound);
+  if (reference_features_) ref_weight_.uniform_(-bound, bound);
 }
 
 torch::Tensor CostInputConvImpl::PreActivation(const torch::Tensor& volume, const torch::Tensor& ref) {
   namespace F = torch::nn::functional;
+  if (!reference_features_) return volume_conv_->forward(volume);
   const int64_t D = volume.size(2);
   // Output plane d sees input planes d - 1, d, d + 1 through kernel depths 0, 1, 2; the reference is the same
   // on every plane, so its share is the sum of one 2D conv per kernel depth, less the slice that reads the
@@ -54,13 +58,19 @@ torch::Tensor CostInputConvImpl::ForwardConcatenated(const torch::Tensor& concat
   namespace F = torch::nn::functional;
   const int64_t f = feature_channels_;
   const torch::Tensor& w = volume_conv_->weight;
+  if (!reference_features_) {
+    // [variance, repeated ref, seen]: the reference channels are ignored.
+    const torch::Tensor no_ref = torch::cat({concatenated.slice(1, 0, f), concatenated.slice(1, 2 * f, 2 * f + 1)}, 1);
+    return torch::relu(bn_->forward(F::conv3d(no_ref, w, F::Conv3dFuncOptions().padding(1))));
+  }
   const torch::Tensor weight = torch::cat({w.slice(1, 0, f), ref_weight_, w.slice(1, f, f + 1)}, 1);
   return torch::relu(bn_->forward(F::conv3d(concatenated, weight, F::Conv3dFuncOptions().padding(1))));
 }
 
-CostRegularizerImpl::CostRegularizerImpl(int64_t feature_channels, int64_t base_channels) {
+CostRegularizerImpl::CostRegularizerImpl(int64_t feature_channels, int64_t base_channels,
+                                         bool reference_features) {
   const int64_t c = base_channels;
-  conv0_ = register_module("conv0", CostInputConv(feature_channels, c));
+  conv0_ = register_module("conv0", CostInputConv(feature_channels, c, reference_features));
   conv1_ = register_module("conv1", ConvBnRelu3d(c, 2 * c, 2));
   conv2_ = register_module("conv2", ConvBnRelu3d(2 * c, 2 * c));
   conv3_ = register_module("conv3", ConvBnRelu3d(2 * c, 4 * c, 2));

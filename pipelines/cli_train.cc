@@ -165,7 +165,11 @@ int RunTrain(int argc, char** argv) {
       ("use_brightness_consistency", po::value<bool>(), "override: multi-view brightness consistency L_b (1/0)")
       ("smoothness_weight", po::value<double>(), "override: w_s")
       ("inverse_depth", po::value<bool>(&t.network.inverse_depth)->default_value(t.network.inverse_depth),
-       "planes uniform in inverse depth (1/0)");
+       "planes uniform in inverse depth (1/0)")
+      ("spn_iterations", po::value<int>(&t.network.spn_iterations)->default_value(t.network.spn_iterations),
+       "SPN refinement steps; 0 = no SPN (the paper's Table 2 (a) ablation)")
+      ("reference_features", po::value<bool>(&t.network.reference_features)->default_value(t.network.reference_features),
+       "cost volume with the reference's features (1) or the variance only (0, Table 2 (b))");
   // clang-format on
   po::variables_map vm;
   if (!ParseCommandLine(argc, argv,

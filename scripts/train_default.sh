@@ -8,7 +8,8 @@
 #
 # Usage:
 #   scripts/train_default.sh [--background] [extra mvs2 train flags]
-#     --background: run under nohup, detached; the log goes to $MVS2_TRAIN_DATA/train_default.log
+#     --background: run under nohup, detached; the log goes to $MVS2_TRAIN_DATA/train_default.log (for the
+#                   default MVS2_TRAIN_OUT; otherwise $MVS2_TRAIN_DATA/NAME.log for models/NAME.pt)
 # Environment:
 #   MVS2_BUILD_DIR   build folder with pipelines/mvs2 (default build/)
 #   MVS2_TRAIN_DATA  where the scenes are rendered (default train_data/)
@@ -19,6 +20,7 @@
 #   MVS2_SHARED_DATA the shared data folder (default ../shared/data from the project root)
 #   MVS2_TRAIN_OUT   the checkpoint (default models/mvs2_default.pt; its state is that path + .state)
 #   MVS2_TRAIN_REPORT the training report (default docs/training/mvs2_default.md)
+#   MVS2_TRAIN_LOSS  the loss set of mvs2 train --loss (default full; the ablations of bench/run_ablation_bench.sh)
 #   MVS2_VALIDATE_EVERY validation period in iterations (default 1000); MVS2_CHECKPOINT_MINUTES (default 10)
 # Extra flags are passed to mvs2 train (e.g. --log_every 50); flags the script sets itself may not be repeated.
 set -euo pipefail
@@ -34,13 +36,18 @@ out="${MVS2_TRAIN_OUT:-models/mvs2_default.pt}"
 report="${MVS2_TRAIN_REPORT:-docs/training/mvs2_default.md}"
 validate_every="${MVS2_VALIDATE_EVERY:-1000}"
 checkpoint_minutes="${MVS2_CHECKPOINT_MINUTES:-10}"
+loss="${MVS2_TRAIN_LOSS:-full}"
 mvs2="$build/pipelines/mvs2"
+# Logs: the historical names for the shipped weights, one pair per checkpoint name otherwise (so that several
+# runs, e.g. the ablations, can train side by side).
+run_name="$(basename "$out" .pt)"
+if [ "$run_name" = "mvs2_default" ]; then log_name="train_default"; else log_name="$run_name"; fi
 
 if [ "${1:-}" = "--background" ]; then
   shift
   mkdir -p "$data"
-  nohup "$0" "$@" >>"$data/train_default.log" 2>&1 </dev/null &
-  echo "train_default: running in the background as PID $! ; log: $data/train_default.log"
+  nohup "$0" "$@" >>"$data/$log_name.log" 2>&1 </dev/null &
+  echo "train_default: running in the background as PID $! ; log: $data/$log_name.log"
   echo "  stop it with: kill $! (it saves its state first); rerun this script to resume"
   exit 0
 fi
@@ -105,6 +112,6 @@ echo "train_default: training $out for $iters iterations ($(date -u))"
 # Crop, planes and seed are explicit so that a later change of the binary's defaults cannot make the saved
 # state mismatch; about 1.4 s per iteration on this 2-core VM (docs/training/README.md).
 exec "$mvs2" train "${workspaces[@]}" "${val[@]}" --out "$out" --iters "$iters" \
-  --crop 160x128 --num_depths 48 --loss full --seed 1 --threads "$threads" --device "$device" \
+  --crop 160x128 --num_depths 48 --loss "$loss" --seed 1 --threads "$threads" --device "$device" \
   --checkpoint_minutes "$checkpoint_minutes" --validate_every "$validate_every" --val_groups 6 \
-  --log "$data/train_default_train.log" --report "$report" "$@"
+  --log "$data/${log_name}_train.log" --report "$report" "$@"
