@@ -10,6 +10,12 @@
 //       [--num_depths 0] [--sources 4] [--threads 2] [--untrained_seed 7] [--adapt_iters 0,20,50]
 //       [--adapt_scenes 2] [--work DIR] [--docs docs/BENCHMARKS.md] [--command "how it was run"]
 //       [--weights_label "what the docs call the weights"]
+//   build/bench/depth_bench --scene DIR [...] --ablation "LABEL=CHECKPOINT" [--ablation ...] [--num_depths D]
+//       [--sources V] [--ablation_note "how the variants were trained"] [--docs ...] [--command ...]
+//
+// With --ablation, only the listed checkpoints run (no untrained model, plane sweep or adaptation), and the
+// tables (the metrics of the paper's Tables 2 and 3) go into the "Ablations" section instead
+// (bench/run_ablation_bench.sh trains the variants).
 //
 // The scene folders must not be training scenes of the weights (scripts/run_depth_bench.sh renders new ones).
 
@@ -181,8 +187,91 @@ std::string MetricCells(const Score& s) {
          Fixed(m.completeness, 3) + " | " + Fixed(s.num_views > 0 ? s.seconds / s.num_views : 0.0, 2);
 }
 
+std::string AblationCells(const Score& s) {
+  const eval::DepthMetrics m = s.errors.Finish();
+  return Fixed(m.abs_rel, 4) + " | " + Fixed(s.AbsDiffOverRange(), 4) + " | " + Fixed(m.sq_rel, 4) + " | " +
+         Fixed(m.rmse, 3) + " | " + Fixed(m.rmse_log, 4) + " | " + Fixed(m.delta1, 3) + " | " +
+         Fixed(m.delta2, 3) + " | " + Fixed(m.delta3, 3) + " | " +
+         Fixed(s.num_views > 0 ? s.seconds / s.num_views : 0.0, 2);
+}
+
+std::string UtcNow() {
+  char date[32];
+  const std::time_t now = std::time(nullptr);
+  std::strftime(date, sizeof(date), "%Y-%m-%d %H:%M UTC", std::gmtime(&now));
+  return date;
+}
+
+// The ablation table: every "LABEL=CHECKPOINT" on the same scenes, views, D and sources.
+int RunAblations(const std::vector<std::string>& scene_dirs, const std::vector<std::string>& variants,
+                 int num_depths, int sources, int threads, const std::string& note, const std::string& docs,
+                 const std::string& command) {
+  std::vector<std::pair<std::string, std::string>> checkpoints;
+  for (const std::string& v : variants) {
+    const size_t eq = v.find('=');
+    MVS2_CHECK(eq != std::string::npos && eq > 0 && eq + 1 < v.size(),
+               "depth_bench: --ablation must be LABEL=CHECKPOINT, got '" << v << "'");
+    const std::string path = v.substr(eq + 1);
+    MVS2_CHECK(fs::is_regular_file(path), path << ": the checkpoint of ablation '" << v.substr(0, eq)
+                                                << "' does not exist");
+    checkpoints.emplace_back(v.substr(0, eq), path);
+  }
+  const auto bench_start = Clock::now();
+  std::vector<Score> totals(checkpoints.size());
+  std::vector<std::vector<Score>> per_scene(checkpoints.size());
+  std::vector<std::string> scene_names;
+  for (const std::string& dir : scene_dirs) {
+    const BenchScene scene = LoadScene(dir, sources);
+    scene_names.push_back(scene.name);
+    std::cout << "scene " << scene.name << ": " << scene.references.size() << " references" << std::endl;
+    for (size_t c = 0; c < checkpoints.size(); ++c) {
+      const Score score = RunNetwork(scene, checkpoints[c].second, num_depths, sources, threads);
+      std::cout << "  " << checkpoints[c].first << ": " << AblationCells(score) << std::endl;
+      totals[c].Merge(score);
+      per_scene[c].push_back(score);
+    }
+  }
+  std::ostringstream table;
+  table << "| variant | checkpoint | Abs Rel | Abs Diff / depth range | Sq Rel | RMSE | RMSE log | delta<1.25 | "
+        << "delta<1.25^2 | delta<1.25^3 | s / view |\n|---|---|---|---|---|---|---|---|---|---|---|\n";
+  for (size_t c = 0; c < checkpoints.size(); ++c) {
+    table << "| " << checkpoints[c].first << " | `" << checkpoints[c].second << "` | " << AblationCells(totals[c])
+          << " |\n";
+  }
+  std::ostringstream by_scene;
+  by_scene << "| variant |";
+  for (const std::string& name : scene_names) by_scene << " " << name << " |";
+  by_scene << "\n|---|";
+  for (size_t s = 0; s < scene_names.size(); ++s) by_scene << "---|";
+  by_scene << "\n";
+  for (size_t c = 0; c < checkpoints.size(); ++c) {
+    by_scene << "| " << checkpoints[c].first << " |";
+    for (const Score& score : per_scene[c]) by_scene << " " << Fixed(score.errors.Finish().abs_rel, 4) << " |";
+    by_scene << "\n";
+  }
+  const std::string heading = "## Ablations";
+  std::ostringstream section;
+  section << heading << "\n\n" << note << (note.empty() ? "" : "\n\n")
+          << "Scored on the held-out scenes of \"Depth\" above, every variant with the same views (up to " << sources
+          << " sources per reference, best neighbours first), the same depth range and D = "
+          << (num_depths > 0 ? std::to_string(num_depths) : std::string("the checkpoint's"))
+          << " planes; raw network depth, metrics pooled over every ground-truth pixel of every view (`mvs2 eval "
+          << "depth`; Abs Diff divided by each view's depth range, RMSE in scene units). Machine: development VM (2 "
+          << "cores, shared), " << threads << (threads == 1 ? " thread" : " threads") << "; date " << UtcNow()
+          << "; command `" << command << "`; " << Fixed(SecondsSince(bench_start), 0) << " s in all.\n\n"
+          << table.str() << "\nAbs Rel per scene:\n\n" << by_scene.str() << "\n";
+  std::cout << "\n" << section.str();
+  if (!docs.empty()) {
+    bench::ReplaceSection(docs, heading, section.str());
+    std::cout << "wrote " << docs << std::endl;
+  }
+  return 0;
+}
+
 int Main(int argc, char** argv) {
   InitProcess();
+  std::vector<std::string> ablations;
+  std::string ablation_note;
   std::vector<std::string> scene_dirs;
   std::string weights, work = "/tmp/mvs2_depth_bench", docs, adapt_list = "0,20,50", command, weights_label;
   int num_depths = 0, sources = 4, threads = 2, adapt_scenes = 2, window = 7;
@@ -203,7 +292,9 @@ int Main(int argc, char** argv) {
       "work", po::value(&work)->default_value(work), "scratch folder (untrained and adapted checkpoints)")(
       "docs", po::value(&docs), "markdown file whose Depth section is replaced by the tables")(
       "command", po::value(&command), "the command line to record in the docs (default: this one)")(
-      "weights_label", po::value(&weights_label), "how the docs name the weights (default: their path and date)");
+      "weights_label", po::value(&weights_label), "how the docs name the weights (default: their path and date)")(
+      "ablation", po::value(&ablations), "LABEL=CHECKPOINT: score only these, into the Ablations section (repeat)")(
+      "ablation_note", po::value(&ablation_note), "paragraph of the Ablations section on how the variants were trained");
   po::variables_map vm;
   po::store(po::parse_command_line(argc, argv, desc), vm);
   if (vm.count("help")) {
@@ -213,6 +304,12 @@ int Main(int argc, char** argv) {
   po::notify(vm);
   MVS2_CHECK(sources >= 1, "depth_bench: --sources must be at least 1, got " << sources);
   MVS2_CHECK(num_depths >= 0, "depth_bench: --num_depths must not be negative, got " << num_depths);
+  if (command.empty()) {
+    for (int i = 0; i < argc; ++i) command += (i ? " " : "") + std::string(argv[i]);
+  }
+  if (!ablations.empty()) {
+    return RunAblations(scene_dirs, ablations, num_depths, sources, threads, ablation_note, docs, command);
+  }
   if (weights.empty()) weights = network::DefaultWeightsPath();
   MVS2_CHECK(fs::is_regular_file(weights), weights << ": the weights file does not exist");
   const std::vector<int> adapt_iters = ParseIntList(adapt_list, "--adapt_iters");
@@ -230,9 +327,6 @@ int Main(int argc, char** argv) {
     weights_shown += "` (written " + std::string(stamp) + ")";
   }
   if (!weights_label.empty()) weights_shown = weights_label + "`";
-  if (command.empty()) {
-    for (int i = 0; i < argc; ++i) command += (i ? " " : "") + std::string(argv[i]);
-  }
   CreateDirectories(work);
   const auto bench_start = Clock::now();
 
@@ -328,9 +422,7 @@ int Main(int argc, char** argv) {
     }
   }
 
-  char date[32];
-  const std::time_t now = std::time(nullptr);
-  std::strftime(date, sizeof(date), "%Y-%m-%d %H:%M UTC", std::gmtime(&now));
+  const std::string date = UtcNow();
   std::string scenes_text;
   for (size_t i = 0; i < scene_notes.size(); ++i) scenes_text += (i ? ", " : "") + scene_notes[i];
   const std::string heading = "## Depth: trained network against untrained and plane sweep";

@@ -14,6 +14,7 @@
 #   MVS2_BENCH_VIEWS    views per scene (default 10); MVS2_BENCH_SIZE WxH (default 320x240)
 #   MVS2_BENCH_ADAPT    adaptation steps K to try, comma separated (default 0,20,50; empty: no curve)
 #   MVS2_BENCH_ADAPT_SCENES  the curve on the first N scenes (default 2)
+#   MVS2_BENCH_COMMAND  the command line the docs record (default: this script's, with the settings above)
 #   MVS2_THREADS        threads of every method (default 2); OMP_WAIT_POLICY defaults to PASSIVE
 # A tiny end-to-end check: MVS2_BENCH_SCENES=1 MVS2_BENCH_VIEWS=6 MVS2_BENCH_SIZE=160x120 MVS2_BENCH_ADAPT=0,2
 set -euo pipefail
@@ -70,5 +71,6 @@ command="bench/run_depth_bench.sh${*:+ $*}"
 [ "$size" = 320x240 ] || command="MVS2_BENCH_SIZE=$size $command"
 [ "$views" = 10 ] || command="MVS2_BENCH_VIEWS=$views $command"
 [ "$num_scenes" = 4 ] || command="MVS2_BENCH_SCENES=$num_scenes $command"
+command="${MVS2_BENCH_COMMAND:-$command}"
 exec "$bench" "${args[@]}" --weights "$weights" --threads "$threads" --adapt_iters "$adapt" \
   --adapt_scenes "$adapt_scenes" --work "$work/checkpoints" --command "$command" "$@"
