@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The ablations of the paper's Tables 2 and 3 (issue 7): trains each variant with the recipe of the shipped
 # weights (scripts/train_default.sh: same data, crops, D, seed, learning rate and schedule, for the same number
-# of iterations), changing one thing only, then scores them all beside the shipped weights (the "full" row) on
+# of iterations), changing one thing only, then scores them all beside the full model trained the same way
+# (models/ablations/full.pt: the shipped weights as they were at 2519 iterations) on
 # the held-out scenes of bench/run_depth_bench.sh, into docs/BENCHMARKS.md's "Ablations" section with --docs.
 #
 #   no_spn          Table 2 (a): no SPN refinement (--spn_iterations 0); the loss is on the upsampled coarse depth
@@ -23,7 +24,7 @@
 #   MVS2_ABLATION_JOBS    variants trained at once, 1 thread each (default 2)
 #   MVS2_ABLATION_OUT     where the variants' checkpoints go (default models/ablations); their reports go to
 #                         MVS2_ABLATION_REPORTS (default docs/training/ablations)
-#   MVS2_FULL_WEIGHTS     the "full" row (default models/mvs2_default.pt, trained by the same recipe)
+#   MVS2_FULL_WEIGHTS     the "full" row (default models/ablations/full.pt, trained by the same recipe)
 #   MVS2_ABLATION_DEPTHS  planes D of the scoring (default 96, the default preset); MVS2_ABLATION_SOURCES (2)
 #   and those of scripts/train_default.sh (MVS2_TRAIN_DATA, MVS2_SHARED_DATA, MVS2_DEVICE, ...) and of
 #   bench/run_depth_bench.sh (MVS2_BENCH_WORK, MVS2_BENCH_SCENES, ...).
@@ -34,7 +35,7 @@ data="${MVS2_TRAIN_DATA:-$root/train_data}"
 variants="${MVS2_ABLATIONS:-no_spn,variance_only,no_consistency,bc_only,cc_only}"
 iters="${MVS2_ABLATION_ITERS:-2519}"
 jobs="${MVS2_ABLATION_JOBS:-2}"
-full="${MVS2_FULL_WEIGHTS:-models/mvs2_default.pt}"
+full="${MVS2_FULL_WEIGHTS:-models/ablations/full.pt}"
 out_dir="${MVS2_ABLATION_OUT:-models/ablations}"
 report_dir="${MVS2_ABLATION_REPORTS:-docs/training/ablations}"
 depths="${MVS2_ABLATION_DEPTHS:-96}"
@@ -98,10 +99,11 @@ done
 [ "$status" = 0 ] || exit "$status"
 [ "$train_only" = 0 ] || exit 0
 
-args=(--ablation "(d) full MVS2 (the shipped weights)=$full")
+args=(--ablation "(d) full MVS2=$full")
 for name in "${names[@]}"; do args+=(--ablation "${label[$name]}=$out_dir/$name.pt"); done
 full_note="\`$full\`"
-[ "$full" != models/mvs2_default.pt ] || full_note="the shipped \`$full\`, trained by the same recipe for 2519 iterations with 2 threads"
+[ "$full" != models/ablations/full.pt ] || full_note="\`$full\`, the shipped weights as they were after 2519 iterations \
+of the same recipe (2 threads; report \`docs/training/ablations/full.md\`)"
 note="Each variant is trained from scratch by \`scripts/train_default.sh\` (the recipe of the shipped weights: \
 same data, crops, D = 48, seed, learning rate 4e-4 and schedule) for $iters iterations with 1 thread, changing \
 one thing only; the full row is $full_note. One seed each, so small differences may be noise (a second seed \
