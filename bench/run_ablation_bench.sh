@@ -108,6 +108,23 @@ note="Each variant is trained from scratch by \`scripts/train_default.sh\` (the 
 same data, crops, D = 48, seed, learning rate 4e-4 and schedule) for $iters iterations with 1 thread, changing \
 one thing only; the full row is $full_note. One seed each, so small differences may be noise (a second seed \
 of every variant would double the cost; not measured). Training reports: \`$report_dir/\`."
+# Validation during training (the recipe's two validation scenes, other seeds than the scoring's): Abs Rel at
+# iterations 1000 and 2000 of each training report.
+full_report="docs/training/$(basename "$full" .pt).md"  # mvs2 train's default report
+[ "$full" != models/ablations/full.pt ] || full_report=docs/training/ablations/full.md
+val_at() {  # report iteration
+  local value
+  value="$(grep -E "^\| $2 \| [0-9.]+ \|" "$1" 2>/dev/null | head -n 1 | cut -d'|' -f3 | tr -d ' ')"
+  echo "${value:--}"
+}
+val_table="| variant | validation Abs Rel at 1000 | at 2000 |"$'\n'"|---|---|---|"
+val_table+=$'\n'"| (d) full MVS2 | $(val_at "$full_report" 1000) | $(val_at "$full_report" 2000) |"
+for name in "${names[@]}"; do
+  report="$report_dir/$name.md"
+  val_table+=$'\n'"| ${label[$name]} | $(val_at "$report" 1000) | $(val_at "$report" 2000) |"
+done
+note+=$'\n\n'"Validation during training (\`mvs2 train --val_workspace\`: the recipe's two validation scenes, \
+pooled, D = 48, from the training reports):"$'\n\n'"$val_table"
 command="bench/run_ablation_bench.sh${*:+ $*}"
 MVS2_BENCH_COMMAND="$command" MVS2_BENCH_ADAPT="" exec bench/run_depth_bench.sh "${args[@]}" \
   --num_depths "$depths" --sources "$sources" --ablation_note "$note" "$@"
