@@ -126,5 +126,7 @@ done
 note+=$'\n\n'"Validation during training (\`mvs2 train --val_workspace\`: the recipe's two validation scenes, \
 pooled, D = 48, from the training reports):"$'\n\n'"$val_table"
 command="bench/run_ablation_bench.sh${*:+ $*}"
+[ "$variants" = "no_spn,variance_only,no_consistency,bc_only,cc_only" ] || command="MVS2_ABLATIONS=$variants $command"
+[ "$iters" = 2519 ] || command="MVS2_ABLATION_ITERS=$iters $command"
 MVS2_BENCH_COMMAND="$command" MVS2_BENCH_ADAPT="" exec bench/run_depth_bench.sh "${args[@]}" \
   --num_depths "$depths" --sources "$sources" --ablation_note "$note" "$@"
