@@ -1,7 +1,12 @@
 #include "core/startup.h"
 
 #include <malloc.h>
+#include <sys/mman.h>
+#include <unistd.h>
 
+#include <algorithm>
+#include <cstdint>
+#include <cstdlib>
 #include <iostream>
 
 namespace mvs2 {
@@ -16,7 +21,29 @@ bool KeepLargeAllocationsInHeap() {
   ok &= mallopt(M_TRIM_THRESHOLD, -1) == 1;
   // Grow the heap in generous steps so large tensors do not cost one brk() each.
   ok &= mallopt(M_TOP_PAD, 64 << 20) == 1;
+  // One heap for every thread (glibc's per-thread arenas are separate mappings that the advice below would
+  // not cover). The hot loops of the project do not allocate, and small blocks still come from the per-thread
+  // caches without a lock.
+  ok &= mallopt(M_ARENA_MAX, 1) == 1;
+  ReserveHeapOnHugePages();
   return ok;
+}
+
+size_t ReserveHeapOnHugePages() {
+  constexpr uintptr_t kHugePage = uintptr_t{2} << 20;
+  const long pages = sysconf(_SC_PHYS_PAGES), page_size = sysconf(_SC_PAGESIZE);
+  if (pages <= 0 || page_size <= 0) return 0;
+  // A quarter of the RAM, at most 4 GB: address space only, never touched here.
+  const size_t bytes = std::min<size_t>(static_cast<size_t>(pages) * page_size / 4, size_t{4} << 30);
+  // With mmap disabled (above) the block is carved from the heap by brk(); freeing it leaves the heap that
+  // large, as trimming is off, and the next allocations are served from the advised range.
+  void* block = std::malloc(bytes);
+  if (block == nullptr) return 0;  // e.g. strict overcommit: the heap stays on small pages
+  const uintptr_t begin = (reinterpret_cast<uintptr_t>(block) + kHugePage - 1) & ~(kHugePage - 1);
+  const uintptr_t end = (reinterpret_cast<uintptr_t>(block) + bytes) & ~(kHugePage - 1);
+  const bool advised = end > begin && ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE) == 0;
+  std::free(block);
+  return advised ? end - begin : 0;
 }
 
 void InitProcess() {

@@ -1,15 +1,29 @@
 // Process start-up shared by every executable of the project.
 #pragma once
 
+#include <cstddef>
+
 namespace mvs2 {
 
-// Keeps large allocations in the heap instead of fresh mmap()s, and stops glibc from returning freed memory
-// to the system. In this VM (and many others) touching freshly mapped pages is very slow, and glibc maps every
-// block above its mmap threshold anew: with the defaults a 3D convolution over a cost volume runs 5-25x
-// slower, because each forward pass allocates, faults in and unmaps hundreds of MB. With mmap disabled the
-// blocks come from the heap, stay resident and are reused. Call first thing in main(). Returns true when
+// Keeps large allocations in the heap instead of fresh mmap()s, stops glibc from returning freed memory to
+// the system, makes every thread allocate from that one heap, and puts the heap on transparent huge pages
+// (ReserveHeapOnHugePages). In this VM (and many others) touching freshly mapped pages is very slow, and glibc
+// maps every block above its mmap threshold anew: with the defaults a 3D convolution over a cost volume runs
+// 5-25x slower, because each forward pass allocates, faults in and unmaps hundreds of MB. With mmap disabled
+// the blocks come from the heap, stay resident and are reused. Call first thing in main(). Returns true when
 // every setting was accepted.
 bool KeepLargeAllocationsInHeap();
+
+// Grows the heap once by a quarter of the RAM (at most 4 GB) of address space, untouched, and asks the kernel
+// for transparent huge pages on it (madvise, which the default THP mode "madvise" honours): the next heap
+// allocations are faulted in 2 MB at a time instead of 4 KB. Every first touch of a 4 KB page is a page
+// fault, about 15 us each in this project's VM (4 ms per MB, measured; a 2 MB page costs 0.07-1.9 ms per
+// MB), so a fusion of 16 views at 640x480 spent a fifth of its CPU time in 23k faults; on bare metal huge
+// pages still save the faults and TLB misses. glibc's own switch for this (GLIBC_TUNABLES=
+// glibc.malloc.hugetlb=1) is read from the environment only. Nothing is touched, so the resident memory does
+// not grow; beyond the reservation the heap grows on small pages as before. Returns the bytes advised (0 when
+// the system refused: strict overcommit, THP off).
+size_t ReserveHeapOnHugePages();
 
 // KeepLargeAllocationsInHeap() and anything else every executable needs at start-up.
 void InitProcess();

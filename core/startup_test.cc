@@ -1,9 +1,12 @@
 #include "core/startup.h"
 
 #include <malloc.h>
+#include <sys/resource.h>
 
 #include <cstdlib>
 #include <cstring>
+#include <fstream>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -22,6 +25,32 @@ TEST(Startup, LargeBlocksComeFromTheHeap) {
   std::free(block);
   // Freed memory stays with the process for the next allocation.
   EXPECT_GE(mallinfo2().arena, kBytes);
+}
+
+long MinorFaults() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_minflt;
+}
+
+// The heap is on transparent huge pages: touching 64 MB of a new block takes a few dozen 2 MB faults, not the
+// 16384 of 4 KB pages. Skipped where the kernel has THP off.
+TEST(Startup, HeapIsOnHugePages) {
+  std::ifstream mode_file("/sys/kernel/mm/transparent_hugepage/enabled");
+  std::string mode;
+  std::getline(mode_file, mode);
+  if (mode.empty() || mode.find("[never]") != std::string::npos) {
+    GTEST_SKIP() << "transparent huge pages are off on this machine ('" << mode << "')";
+  }
+  EXPECT_GT(ReserveHeapOnHugePages(), size_t{64} << 20);
+  constexpr size_t kBytes = 64u << 20;
+  char* block = static_cast<char*>(std::malloc(kBytes));
+  ASSERT_NE(block, nullptr);
+  const long before = MinorFaults();
+  std::memset(block, 1, kBytes);
+  const long faults = MinorFaults() - before;
+  std::free(block);
+  EXPECT_LT(faults, 4096) << "64 MB took " << faults << " page faults: the heap is on 4 KB pages";
 }
 
 }  // namespace
