@@ -1,7 +1,5 @@
 #include "fusion/fusion.h"
 
-#include <sys/mman.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -16,6 +14,7 @@
 #include "core/error.h"
 #include "core/progress.h"
 #include "core/thread_pool.h"
+#include "fusion/huge_pages.h"
 
 namespace mvs2 {
 namespace fusion {
@@ -33,63 +32,6 @@ void FusionOptions::Check() const {
 
 namespace {
 
-// In this VM (and many others) every fresh 4 KB page costs a slow fault: touching 100 MB takes most of a second,
-// against a hundredth of that on transparent huge pages, which the kernel hands out on request (madvise mode).
-// Fusion writes ~20 bytes per pixel of every loaded view and the whole cloud once, so its large arrays ask for
-// them. Best effort: without huge pages this is an ordinary allocation.
-constexpr size_t kHugePage = size_t{2} << 20;
-
-// Asks for huge pages on the 2 MB-aligned part of [data, data + bytes) (memory not yet touched).
-void AdviseHugePages(const void* data, size_t bytes) {
-  const uintptr_t begin = (reinterpret_cast<uintptr_t>(data) + kHugePage - 1) & ~(kHugePage - 1);
-  const uintptr_t end = (reinterpret_cast<uintptr_t>(data) + bytes) & ~(kHugePage - 1);
-  if (end > begin) ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
-}
-
-template <typename T>
-void AdviseHugePages(const std::vector<T>& v) {
-  AdviseHugePages(v.data(), v.capacity() * sizeof(T));
-}
-
-// A fixed-size array of plain values, 2 MB-aligned on huge pages when it is large.
-template <typename T>
-class HugePageArray {
-  static_assert(std::is_trivially_copyable_v<T>, "HugePageArray holds plain values");
-
- public:
-  HugePageArray() = default;
-  HugePageArray(size_t n, const T& fill) : size_(n) {
-    if (n == 0) return;
-    const size_t bytes = n * sizeof(T);
-    void* p = nullptr;
-    // Huge pages for the whole 2 MB blocks only: the tail stays on small pages, so memory is not rounded up.
-    if (bytes >= kHugePage) {
-      if (::posix_memalign(&p, kHugePage, bytes) == 0) {
-        AdviseHugePages(p, bytes);
-      } else {
-        p = nullptr;
-      }
-    }
-    if (p == nullptr) p = std::malloc(bytes);
-    MVS2_CHECK(p != nullptr, "fusion: out of memory allocating " << bytes << " bytes");
-    data_.reset(static_cast<T*>(p));
-    std::uninitialized_fill_n(data_.get(), n, fill);
-  }
-  size_t size() const { return size_; }
-  bool empty() const { return size_ == 0; }
-  T* data() { return data_.get(); }
-  const T* data() const { return data_.get(); }
-  T& operator[](size_t i) { return data_.get()[i]; }
-  const T& operator[](size_t i) const { return data_.get()[i]; }
-
- private:
-  struct Free {
-    void operator()(T* p) const { std::free(p); }
-  };
-  std::unique_ptr<T, Free> data_;
-  size_t size_ = 0;
-};
-
 // Which pixels of a view are already in a point. The commit of one block of rows runs while the pool checks
 // the next block, so the checks read the masks as the commit writes them: every access is a relaxed atomic
 // (a plain byte load or store on x86). What a check reads only decides how many pixels it pre-filters; the
@@ -97,21 +39,23 @@ class HugePageArray {
 class ConsumedMask {
  public:
   ConsumedMask() = default;
-  explicit ConsumedMask(size_t n) : bytes_(n, 0) {}
-  bool empty() const { return bytes_.empty(); }
-  size_t size() const { return bytes_.size(); }
+  ConsumedMask(uint8_t* bytes, size_t n) : bytes_(bytes), size_(n) {}  // zeroed memory that outlives the mask
+  bool empty() const { return size_ == 0; }
+  size_t size() const { return size_; }
   bool test(size_t i) const { return __atomic_load_n(&bytes_[i], __ATOMIC_RELAXED) != 0; }
   void set(size_t i) { __atomic_store_n(&bytes_[i], uint8_t{1}, __ATOMIC_RELAXED); }
   const void* address(size_t i) const { return &bytes_[i]; }  // for prefetching
 
  private:
-  HugePageArray<uint8_t> bytes_;
+  uint8_t* bytes_ = nullptr;
+  size_t size_ = 0;
 };
 
 // What the checks read of one pixel, packed so that a neighbour lookup touches one cache line: the depth
 // (zero where the pixel is invalid, masked out or not confident enough), the unit camera-frame normal in
 // 1/32767 steps (zero when unknown; the quantisation is 0.002 degrees, against a 10 degree test) and the colour
-// sampled at the map's pixel (black without an image).
+// sampled at the map's pixel (black without an image). All zero bytes are the empty pixel, as a ZeroedArray
+// starts.
 struct PixelData {
   float depth = 0;
   int16_t normal[3] = {0, 0, 0};
@@ -123,7 +67,7 @@ constexpr double kNormalScale = 32767.0;
 // A view's maps in the form the checks read them, with everything derived once per load: the camera at the
 // depth map's size, the pose and the packed pixels.
 struct LoadedView {
-  HugePageArray<PixelData> pixels;  // row-major, width * height
+  ZeroedArray<PixelData> pixels;  // row-major, width * height
   bool has_normals = false;
   Eigen::Matrix3d R;  // world to camera
   Eigen::Vector3d t;
@@ -176,7 +120,7 @@ std::unique_ptr<LoadedView> Prepare(const View& view, ViewMaps maps, const Fusio
   loaded->height = height;
   loaded->has_normals = !m.normals.empty();
   const size_t num_pixels = static_cast<size_t>(width) * height;
-  loaded->pixels = HugePageArray<PixelData>(num_pixels, PixelData());
+  loaded->pixels = ZeroedArray<PixelData>(num_pixels);
   const float* depth = m.depth.data().data();
   const float* normals = m.normals.empty() ? nullptr : m.normals.data().data();
   const bool same_size_mask = !m.mask.empty() && m.mask.width() == width && m.mask.height() == height;
@@ -251,7 +195,7 @@ class ViewCache {
       const int index = missing[k];
       const size_t pixels = static_cast<size_t>(loaded[k]->width) * loaded[k]->height;
       ConsumedMask& consumed = consumed_[index];
-      if (consumed.empty()) consumed = ConsumedMask(pixels);
+      if (consumed.empty()) consumed = ConsumedMask(mask_memory_.Allocate(pixels), pixels);
       MVS2_CHECK_EQ(consumed.size(), pixels, "image '" << views_[index].name << "': the depth map changed size");
       resident_[index] = std::move(loaded[k]);
     }
@@ -271,6 +215,9 @@ class ViewCache {
   ThreadPool* pool_;
   std::map<int, std::unique_ptr<LoadedView>> resident_;
   std::list<int> lru_;
+  // The masks' bytes, on huge pages: a mask per view on its own 4 KB pages (75 of them at 640x480) costs a
+  // first-touch fault per page (fusion/huge_pages.h).
+  ZeroedArena mask_memory_;
   std::vector<ConsumedMask> consumed_;
 };
 
@@ -446,7 +393,8 @@ void CheckRow(int row, const std::vector<const LoadedView*>& loaded, const std::
         __builtin_prefetch(nb_consumed.address(w.proj_pixel[a + kPrefetchAhead]));
       }
       const int pixel = w.proj_pixel[a];
-      if (pixel < 0) continue;
+      // A pixel already in a point (half of the lookups of a typical scene) is rejected before its depth is read.
+      if (pixel < 0 || nb_consumed.test(pixel)) continue;
       const int col = w.cols[a];
       const int ref_pixel = row * ref.width + col;
       const PixelData& rp = ref.at(ref_pixel);
@@ -455,7 +403,6 @@ void CheckRow(int row, const std::vector<const LoadedView*>& loaded, const std::
       const PixelData& np = nb.at(pixel);
       const double dj = np.depth;
       if (!(dj > 0) || std::abs(pz - dj) > max_depth_error * dj) continue;
-      if (nb_consumed.test(pixel)) continue;
       // The neighbour's own point, back in the reference view, must land near the reference pixel.
       const Eigen::Vector3d q = BackToReference(T, nb, pixel, dj);
       if (q.z() <= 0) continue;
