@@ -39,15 +39,22 @@ namespace {
 class ConsumedMask {
  public:
   ConsumedMask() = default;
-  ConsumedMask(uint8_t* bytes, size_t n) : bytes_(bytes), size_(n) {}  // zeroed memory that outlives the mask
+  // `bits` is zeroed memory of BytesFor(n) bytes that outlives the mask. One bit per pixel: the masks of every
+  // view stay in memory for the whole fusion (38 KB per view at 640x480, 3 MB at 24 MP).
+  ConsumedMask(uint8_t* bits, size_t n) : bits_(bits), size_(n) {}
+  static size_t BytesFor(size_t n) { return (n + 7) / 8; }
   bool empty() const { return size_ == 0; }
   size_t size() const { return size_; }
-  bool test(size_t i) const { return __atomic_load_n(&bytes_[i], __ATOMIC_RELAXED) != 0; }
-  void set(size_t i) { __atomic_store_n(&bytes_[i], uint8_t{1}, __ATOMIC_RELAXED); }
-  const void* address(size_t i) const { return &bytes_[i]; }  // for prefetching
+  bool test(size_t i) const { return (__atomic_load_n(&bits_[i >> 3], __ATOMIC_RELAXED) >> (i & 7)) & 1; }
+  // Only the commit writes, from one thread, so a load and a store set the bit without losing another's.
+  void set(size_t i) {
+    const uint8_t byte = __atomic_load_n(&bits_[i >> 3], __ATOMIC_RELAXED);
+    __atomic_store_n(&bits_[i >> 3], static_cast<uint8_t>(byte | (1u << (i & 7))), __ATOMIC_RELAXED);
+  }
+  const void* address(size_t i) const { return &bits_[i >> 3]; }  // for prefetching
 
  private:
-  uint8_t* bytes_ = nullptr;
+  uint8_t* bits_ = nullptr;
   size_t size_ = 0;
 };
 
@@ -195,7 +202,7 @@ class ViewCache {
       const int index = missing[k];
       const size_t pixels = static_cast<size_t>(loaded[k]->width) * loaded[k]->height;
       ConsumedMask& consumed = consumed_[index];
-      if (consumed.empty()) consumed = ConsumedMask(mask_memory_.Allocate(pixels), pixels);
+      if (consumed.empty()) consumed = ConsumedMask(mask_memory_.Allocate(ConsumedMask::BytesFor(pixels)), pixels);
       MVS2_CHECK_EQ(consumed.size(), pixels, "image '" << views_[index].name << "': the depth map changed size");
       resident_[index] = std::move(loaded[k]);
     }
@@ -215,8 +222,8 @@ class ViewCache {
   ThreadPool* pool_;
   std::map<int, std::unique_ptr<LoadedView>> resident_;
   std::list<int> lru_;
-  // The masks' bytes, on huge pages: a mask per view on its own 4 KB pages (75 of them at 640x480) costs a
-  // first-touch fault per page (fusion/huge_pages.h).
+  // The masks' bits, on huge pages: a mask per view on its own 4 KB pages costs a first-touch fault per page
+  // (fusion/huge_pages.h).
   ZeroedArena mask_memory_;
   std::vector<ConsumedMask> consumed_;
 };
