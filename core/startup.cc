@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstdlib>
+#include <fstream>
 #include <iostream>
 
 namespace mvs2 {
@@ -31,6 +32,11 @@ bool KeepLargeAllocationsInHeap() {
 
 size_t ReserveHeapOnHugePages() {
   constexpr uintptr_t kHugePage = uintptr_t{2} << 20;
+  // Under strict overcommit (mode 2) untouched address space still counts against the system's commit limit:
+  // reserving it there would take memory from other processes, so the heap stays as it is.
+  std::ifstream overcommit("/proc/sys/vm/overcommit_memory");
+  int overcommit_mode = 0;
+  if (overcommit >> overcommit_mode && overcommit_mode == 2) return 0;
   const long pages = sysconf(_SC_PHYS_PAGES), page_size = sysconf(_SC_PAGESIZE);
   if (pages <= 0 || page_size <= 0) return 0;
   // A quarter of the RAM, at most 4 GB: address space only, never touched here.

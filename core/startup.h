@@ -21,8 +21,9 @@ bool KeepLargeAllocationsInHeap();
 // MB), so a fusion of 16 views at 640x480 spent a fifth of its CPU time in 23k faults; on bare metal huge
 // pages still save the faults and TLB misses. glibc's own switch for this (GLIBC_TUNABLES=
 // glibc.malloc.hugetlb=1) is read from the environment only. Nothing is touched, so the resident memory does
-// not grow; beyond the reservation the heap grows on small pages as before. Returns the bytes advised (0 when
-// the system refused: strict overcommit, THP off).
+// not grow; beyond the reservation the heap grows on small pages as before. Returns the bytes advised (0 under
+// strict overcommit, where reserved address space counts against the system's commit limit, or when the
+// system refused).
 size_t ReserveHeapOnHugePages();
 
 // KeepLargeAllocationsInHeap() and anything else every executable needs at start-up.

@@ -2,6 +2,7 @@
 
 #include <malloc.h>
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <cstdlib>
 #include <cstring>
@@ -42,12 +43,24 @@ TEST(Startup, HeapIsOnHugePages) {
   if (mode.empty() || mode.find("[never]") != std::string::npos) {
     GTEST_SKIP() << "transparent huge pages are off on this machine ('" << mode << "')";
   }
-  EXPECT_GT(ReserveHeapOnHugePages(), size_t{64} << 20);
+  std::ifstream overcommit_file("/proc/sys/vm/overcommit_memory");
+  int overcommit = 0;
+  if (overcommit_file >> overcommit && overcommit == 2) {
+    GTEST_SKIP() << "strict overcommit: the heap is not reserved on huge pages by design";
+  }
+  // The reservation is the heap's free top (a second call finds and advises the same range). Its end is
+  // fresh memory: the tests before this one touched at most the first few hundred MB of the heap.
+  if (static_cast<double>(sysconf(_SC_PHYS_PAGES)) * sysconf(_SC_PAGESIZE) < 4.0 * (1 << 30)) {
+    GTEST_SKIP() << "less than 4 GB of RAM: the reservation is too small to test";
+  }
+  const size_t reserved = ReserveHeapOnHugePages();
+  ASSERT_GE(reserved, size_t{512} << 20) << "the heap was not reserved on huge pages";
   constexpr size_t kBytes = 64u << 20;
-  char* block = static_cast<char*>(std::malloc(kBytes));
+  const size_t size = reserved - (size_t{8} << 20);
+  char* block = static_cast<char*>(std::malloc(size));
   ASSERT_NE(block, nullptr);
   const long before = MinorFaults();
-  std::memset(block, 1, kBytes);
+  std::memset(block + size - kBytes, 1, kBytes);
   const long faults = MinorFaults() - before;
   std::free(block);
   EXPECT_LT(faults, 4096) << "64 MB took " << faults << " page faults: the heap is on 4 KB pages";
