@@ -44,7 +44,7 @@ size_t ReserveHeapOnHugePages() {
   // With mmap disabled (above) the block is carved from the heap by brk(); freeing it leaves the heap that
   // large, as trimming is off, and the next allocations are served from the advised range.
   void* block = std::malloc(bytes);
-  if (block == nullptr) return 0;  // e.g. strict overcommit: the heap stays on small pages
+  if (block == nullptr) return 0;  // the system refused the address space: the heap stays on small pages
   const uintptr_t begin = (reinterpret_cast<uintptr_t>(block) + kHugePage - 1) & ~(kHugePage - 1);
   const uintptr_t end = (reinterpret_cast<uintptr_t>(block) + bytes) & ~(kHugePage - 1);
   const bool advised = end > begin && ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE) == 0;
