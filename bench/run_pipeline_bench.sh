@@ -19,6 +19,8 @@
 # The scenes that are absent are skipped with a message. About 10-15 minutes on 2 quiet cores.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+# shellcheck source=bench/lib.sh
+source "$root/bench/lib.sh"
 build="${MVS2_BUILD_DIR:-$root/build}"
 work="${MVS2_BENCH_WORK:-$build/pipeline_bench}"
 data="${MVS2_DATA:-$root/../shared/data}"
@@ -44,12 +46,7 @@ mkdir -p "$work"
 machine="$(nproc)-core $(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //'), $(. /etc/os-release && echo "$PRETTY_NAME")"
 today="$(date +%Y-%m-%d)"
 
-# The stage line of a pipeline summary: its time ("53.2 s", "1 min 34 s").
-stage_time() {  # LOG STAGE
-  awk -v s="$2" '$1 == s && ($2 == "ran" || $2 == "skipped") {
-    line = $0; sub(/^ *[a-z]+ +(ran|skipped) +/, "", line); split(line, parts, "  "); print parts[1]; exit }' "$1"
-}
-# Seconds of such a time.
+# Seconds of a stage_time (bench/lib.sh).
 to_seconds() {
   awk '{ s = 0; for (i = 1; i < NF; i++) { if ($(i+1) == "h") s += 3600 * $i; else if ($(i+1) == "min") s += 60 * $i;
          else if ($(i+1) == "s") s += $i } printf "%.1f", s }' <<< "$1"
@@ -189,17 +186,6 @@ section="$(
 echo
 echo "$section"
 if [ -n "$docs" ]; then
-  heading="## Pipeline: mvs2-pipeline on real and synthetic scenes"
-  tmp="$(mktemp)"
-  # Replace the section (up to the next "## " heading) or append it.
-  printf '%s\n' "$section" > "$tmp.section"
-  awk -v heading="$heading" -v file="$tmp.section" '
-    BEGIN { while ((getline line < file) > 0) section = section line "\n" }
-    $0 == heading { printf "%s", section; skip = 1; done = 1; next }
-    skip && /^## / { skip = 0; print "" }
-    !skip { print }
-    END { if (!done) printf "\n%s", section }' "$docs" > "$tmp"
-  mv "$tmp" "$docs"
-  rm -f "$tmp.section"
+  replace_docs_section "$docs" "## Pipeline: mvs2-pipeline on real and synthetic scenes" "$section"
   echo "run_pipeline_bench: wrote the section to $docs"
 fi
