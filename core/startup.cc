@@ -39,8 +39,10 @@ size_t ReserveHeapOnHugePages() {
   if (overcommit >> overcommit_mode && overcommit_mode == 2) return 0;
   const long pages = sysconf(_SC_PHYS_PAGES), page_size = sysconf(_SC_PAGESIZE);
   if (pages <= 0 || page_size <= 0) return 0;
-  // A quarter of the RAM, at most 4 GB: address space only, never touched here.
-  const size_t bytes = std::min<size_t>(static_cast<size_t>(pages) * page_size / 4, size_t{4} << 30);
+  // Half of the RAM, at most 16 GB: address space only, never touched here. Less is not enough: a 1600x1200
+  // forward pass peaks at 4.5 GB, and with 4 GB reserved the part beyond was faulted in again on every pass
+  // (12k faults per view).
+  const size_t bytes = std::min<size_t>(static_cast<size_t>(pages) * page_size / 2, size_t{16} << 30);
   // With mmap disabled (above) the block is carved from the heap by brk(); freeing it leaves the heap that
   // large, as trimming is off, and the next allocations are served from the advised range.
   void* block = std::malloc(bytes);

@@ -14,7 +14,7 @@ namespace mvs2 {
 // every setting was accepted.
 bool KeepLargeAllocationsInHeap();
 
-// Grows the heap once by a quarter of the RAM (at most 4 GB) of address space, untouched, and asks the kernel
+// Grows the heap once by half of the RAM (at most 16 GB) of address space, untouched, and asks the kernel
 // for transparent huge pages on it (madvise, which the default THP mode "madvise" honours): the next heap
 // allocations are faulted in 2 MB at a time instead of 4 KB. Every first touch of a 4 KB page is a page
 // fault, about 15 us each in this project's VM (4 ms per MB, measured; a 2 MB page costs 0.07-1.9 ms per
