@@ -30,8 +30,14 @@ bool KeepLargeAllocationsInHeap() {
   return ok;
 }
 
+size_t AdviseHugePages(const void* data, size_t bytes) {
+  const uintptr_t begin = (reinterpret_cast<uintptr_t>(data) + kHugePage - 1) & ~uintptr_t{kHugePage - 1};
+  const uintptr_t end = (reinterpret_cast<uintptr_t>(data) + bytes) & ~uintptr_t{kHugePage - 1};
+  if (end <= begin || ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE) != 0) return 0;
+  return end - begin;
+}
+
 size_t ReserveHeapOnHugePages() {
-  constexpr uintptr_t kHugePage = uintptr_t{2} << 20;
   // Under strict overcommit (mode 2) untouched address space still counts against the system's commit limit:
   // reserving it there would take memory from other processes, so the heap stays as it is.
   std::ifstream overcommit("/proc/sys/vm/overcommit_memory");
@@ -47,11 +53,9 @@ size_t ReserveHeapOnHugePages() {
   // large, as trimming is off, and the next allocations are served from the advised range.
   void* block = std::malloc(bytes);
   if (block == nullptr) return 0;  // the system refused the address space: the heap stays on small pages
-  const uintptr_t begin = (reinterpret_cast<uintptr_t>(block) + kHugePage - 1) & ~(kHugePage - 1);
-  const uintptr_t end = (reinterpret_cast<uintptr_t>(block) + bytes) & ~(kHugePage - 1);
-  const bool advised = end > begin && ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE) == 0;
+  const size_t advised = AdviseHugePages(block, bytes);
   std::free(block);
-  return advised ? end - begin : 0;
+  return advised;
 }
 
 void InitProcess() {

@@ -26,6 +26,13 @@ bool KeepLargeAllocationsInHeap();
 // system refused).
 size_t ReserveHeapOnHugePages();
 
+// The size of a transparent huge page on x86-64 and arm64 (4 KB base pages).
+constexpr size_t kHugePage = size_t{2} << 20;
+
+// Asks for transparent huge pages on the 2 MB-aligned part of [data, data + bytes) (memory not yet touched).
+// Best effort; returns the bytes advised (0 when the range holds no whole huge page or the kernel refused).
+size_t AdviseHugePages(const void* data, size_t bytes);
+
 // KeepLargeAllocationsInHeap() and anything else every executable needs at start-up.
 void InitProcess();
 

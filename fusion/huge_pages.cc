@@ -15,12 +15,6 @@ size_t RoundUp(size_t bytes, size_t unit) { return (bytes + unit - 1) / unit * u
 
 }  // namespace
 
-void AdviseHugePages(const void* data, size_t bytes) {
-  const uintptr_t begin = (reinterpret_cast<uintptr_t>(data) + kHugePage - 1) & ~(kHugePage - 1);
-  const uintptr_t end = (reinterpret_cast<uintptr_t>(data) + bytes) & ~(kHugePage - 1);
-  if (end > begin) ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
-}
-
 ZeroedBlock::ZeroedBlock(size_t bytes) : size_(bytes) {
   if (bytes == 0) return;
   if (bytes >= kHugePage) {
@@ -35,7 +29,7 @@ ZeroedBlock::ZeroedBlock(size_t bytes) : size_(bytes) {
       if (start + mapped + kHugePage > end) ::munmap(reinterpret_cast<void*>(end), start + mapped + kHugePage - end);
       data_ = reinterpret_cast<void*>(aligned);
       mapped_ = mapped;
-      ::madvise(data_, mapped_, MADV_HUGEPAGE);  // best effort: without THP, ordinary pages
+      AdviseHugePages(data_, mapped_);  // best effort: without THP, ordinary pages
       return;
     }
   }

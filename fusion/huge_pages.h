@@ -18,13 +18,13 @@
 #include <type_traits>
 #include <vector>
 
+#include "core/startup.h"
+
 namespace mvs2 {
 namespace fusion {
 
-constexpr size_t kHugePage = size_t{2} << 20;
-
-// Asks for huge pages on the 2 MB-aligned part of [data, data + bytes) (memory not yet touched). Best effort.
-void AdviseHugePages(const void* data, size_t bytes);
+// kHugePage and AdviseHugePages(data, bytes) come from core/startup.h; this adds the vector form.
+using mvs2::AdviseHugePages;
 
 template <typename T>
 void AdviseHugePages(const std::vector<T>& v) {
