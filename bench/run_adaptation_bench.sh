@@ -42,16 +42,14 @@ for k in $iters; do
   [[ "$k" =~ ^[0-9]+$ ]] || { echo "run_adaptation_bench: --iters takes non-negative integers, got '$k'" >&2; exit 2; }
 done
 mkdir -p "$work"
-machine="$(nproc)-core $(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //'), $(. /etc/os-release && echo "$PRETTY_NAME")"
+machine="$(machine_description)"
 when="$(date -u '+%Y-%m-%d %H:%M UTC')"
 
 rows=()
 for scene in $scenes; do
-  case "$scene" in
-    temple) dir="$data/templeSparseRing"; par="templeSR_par.txt"; bbox="-0.073568 0.021728 -0.012445 0.028855 0.181892 0.062736" ;;
-    dino) dir="$data/dinoSparseRing"; par="dinoSR_par.txt"; bbox="-0.061897 -0.018874 -0.057845 0.010897 0.068227 0.015495" ;;
-    *) echo "run_adaptation_bench: unknown scene '$scene' (temple, dino)" >&2; exit 2 ;;
-  esac
+  middlebury_scene "$scene" "$data" ||
+    { echo "run_adaptation_bench: unknown scene '$scene' (temple, dino)" >&2; exit 2; }
+  dir="$scene_dir" par="$scene_par" bbox="$scene_bbox"
   if [ ! -d "$dir" ]; then
     echo "run_adaptation_bench: $dir not found, skipping $scene (the shared data is not on this machine)"
     continue

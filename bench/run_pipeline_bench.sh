@@ -43,7 +43,7 @@ for exe in "$pipeline" "$mvs2" "$tools"; do
   [ -x "$exe" ] || { echo "run_pipeline_bench: $exe not found: build mvs2, mvs2-pipeline and scene_tools (MVS2_BUILD_DIR)" >&2; exit 1; }
 done
 mkdir -p "$work"
-machine="$(nproc)-core $(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //'), $(. /etc/os-release && echo "$PRETTY_NAME")"
+machine="$(machine_description)"
 today="$(date +%Y-%m-%d)"
 
 # Seconds of a stage_time (bench/lib.sh).
@@ -65,14 +65,13 @@ extract_previews() {  # REPORT PREFIX
 real_rows=()
 if [ "$only" != "synth" ]; then
   for scene in $scenes; do
-    case "$scene" in
-      temple) dir="$data/templeSparseRing"; par="templeSR_par.txt"; bbox="-0.073568 0.021728 -0.012445 0.028855 0.181892 0.062736" ;;
-      dino) dir="$data/dinoSparseRing"; par="dinoSR_par.txt"; bbox="-0.061897 -0.018874 -0.057845 0.010897 0.068227 0.015495" ;;
-      sceaux) dir="$data/sceaux_castle/images"; par=""; bbox="" ;;
-      temple_exact) dir="$data/templeSparseRing"; par="templeSR_par.txt"; bbox="-0.073568 0.021728 -0.012445 0.028855 0.181892 0.062736" ;;
-      dino_exact) dir="$data/dinoSparseRing"; par="dinoSR_par.txt"; bbox="-0.061897 -0.018874 -0.057845 0.010897 0.068227 0.015495" ;;
-      *) echo "run_pipeline_bench: unknown scene '$scene' (temple, dino, sceaux, temple_exact, dino_exact)" >&2; exit 2 ;;
-    esac
+    if [ "$scene" = sceaux ]; then
+      dir="$data/sceaux_castle/images" par="" bbox=""
+    elif middlebury_scene "${scene%_exact}" "$data"; then
+      dir="$scene_dir" par="$scene_par" bbox="$scene_bbox"
+    else
+      echo "run_pipeline_bench: unknown scene '$scene' (temple, dino, sceaux, temple_exact, dino_exact)" >&2; exit 2
+    fi
     if [ ! -d "$dir" ]; then
       echo "run_pipeline_bench: $dir not found, skipping $scene (the shared data is not on this machine)"
       continue
