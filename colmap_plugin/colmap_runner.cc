@@ -23,6 +23,7 @@
 #include "core/camera.h"
 #include "core/error.h"
 #include "core/file_io.h"
+#include "core/strings.h"
 
 extern char** environ;
 
@@ -218,14 +219,13 @@ SfmResult RunSfm(const std::string& image_path, const std::string& workspace_pat
                     "--SiftExtraction.use_gpu", "0", "--SiftExtraction.num_threads", threads,
                     "--SiftExtraction.max_num_features", std::to_string(options.max_num_features)}});
   steps.push_back(MatcherStep(options, database, result.input_images.size()));
-  std::ostringstream ratio;
-  ratio << std::setprecision(17) << options.abs_pose_min_inlier_ratio;
   steps.push_back({"mapper",
                    {"--database_path", database, "--image_path", image_path, "--output_path", sparse,
                     "--Mapper.num_threads", threads, "--Mapper.abs_pose_min_num_inliers",
                     std::to_string(options.abs_pose_min_num_inliers), "--Mapper.abs_pose_min_inlier_ratio",
-                    ratio.str(), "--Mapper.init_min_num_inliers", std::to_string(options.init_min_num_inliers),
-                    "--Mapper.ba_refine_principal_point", options.refine_principal_point ? "1" : "0"}});
+                    FormatExact(options.abs_pose_min_inlier_ratio), "--Mapper.init_min_num_inliers",
+                    std::to_string(options.init_min_num_inliers), "--Mapper.ba_refine_principal_point",
+                    options.refine_principal_point ? "1" : "0"}});
   steps.push_back({"image_undistorter",
                    {"--image_path", image_path, "--input_path", "", "--output_path", workspace_path,
                     "--output_type", "COLMAP", "--max_image_size", std::to_string(options.max_image_size)}});

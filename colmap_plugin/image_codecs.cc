@@ -607,5 +607,60 @@ void WriteGreyImageFile(const std::string& path, const Mask& image) {
   WriteImageFile(path, image.data().data(), image.width(), image.height(), 1);
 }
 
+bool JpegIsComplete(const std::string& b, std::string* why) {
+  const size_t n = b.size();
+  auto byte = [&](size_t i) { return static_cast<uint8_t>(b[i]); };
+  if (n < 4 || byte(0) != 0xFF || byte(1) != 0xD8) {
+    *why = "not a JPEG file (no start-of-image marker)";
+    return false;
+  }
+  size_t pos = 2;
+  while (pos < n) {
+    if (byte(pos) != 0xFF) {
+      *why = "corrupt JPEG data (expected a marker at byte " + std::to_string(pos) + ")";
+      return false;
+    }
+    while (pos < n && byte(pos) == 0xFF) ++pos;
+    if (pos >= n) break;
+    const uint8_t marker = byte(pos++);
+    if (marker == 0xD9) return true;
+    if (marker == 0x01 || (marker >= 0xD0 && marker <= 0xD7)) continue;
+    if (pos + 2 > n) break;
+    const size_t length = (size_t(byte(pos)) << 8) | byte(pos + 1);
+    if (length < 2) {
+      *why = "corrupt JPEG segment length at byte " + std::to_string(pos);
+      return false;
+    }
+    if (pos + length > n) break;
+    pos += length;
+    if (marker == 0xDA) {
+      while (pos + 1 < n && !(byte(pos) == 0xFF && byte(pos + 1) != 0x00 &&
+                              !(byte(pos + 1) >= 0xD0 && byte(pos + 1) <= 0xD7))) {
+        ++pos;
+      }
+      if (pos + 1 >= n) break;
+    }
+  }
+  *why = "truncated: the file ends after " + std::to_string(n) + " bytes, before the JPEG end-of-image marker";
+  return false;
+}
+
+bool PngIsComplete(const std::string& b, std::string* why) {
+  static const char kSignature[] = "\x89PNG\r\n\x1a\n";
+  if (b.size() < 8 || b.compare(0, 8, kSignature, 8) != 0) {
+    *why = "not a PNG file (bad signature)";
+    return false;
+  }
+  size_t pos = 8;
+  while (pos + 8 <= b.size()) {
+    const size_t length = (size_t(uint8_t(b[pos])) << 24) | (size_t(uint8_t(b[pos + 1])) << 16) |
+                          (size_t(uint8_t(b[pos + 2])) << 8) | size_t(uint8_t(b[pos + 3]));
+    if (b.compare(pos + 4, 4, "IEND") == 0) return true;
+    pos += 12 + length;
+  }
+  *why = "truncated: the file ends after " + std::to_string(b.size()) + " bytes, before the PNG IEND chunk";
+  return false;
+}
+
 }  // namespace colmap
 }  // namespace mvs2

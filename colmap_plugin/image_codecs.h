@@ -37,5 +37,14 @@ void WriteRgbImageFile(const std::string& path, const RgbImage& image);
 // Stored as one grey channel (PNG, JPEG, TIFF, PGM, 8-bit palette BMP); a .ppm path stores R = G = B.
 void WriteGreyImageFile(const std::string& path, const Mask& image);
 
+// Completeness of a file's bytes by its container structure, without decoding: a file that ends before its
+// format says it does is truncated, even where a decoder (libjpeg) would fill in the missing rows with grey
+// and carry on. False with the reason in `why` otherwise.
+// JPEG: the segments are walked to the end-of-image marker (entropy-coded data after each SOS is scanned for
+// the next marker); data after EOI (e.g. an appended video) is allowed.
+bool JpegIsComplete(const std::string& bytes, std::string* why);
+// PNG: the chunks are walked to IEND.
+bool PngIsComplete(const std::string& bytes, std::string* why);
+
 }  // namespace colmap
 }  // namespace mvs2

@@ -7,6 +7,7 @@ mvs2_library(mvs2_core
     pose.cc
     progress.cc
     startup.cc
+    strings.cc
     thread_pool.cc
     view.cc
   PUBLIC_LIBS Eigen3::Eigen Threads::Threads)
@@ -22,6 +23,7 @@ if(MVS2_BUILD_TESTS)
       pose_test.cc
       progress_test.cc
       startup_test.cc
+      strings_test.cc
       thread_pool_test.cc
       view_test.cc
     LIBS mvs2_core)

@@ -1,8 +1,11 @@
 #include "core/file_io.h"
 
 #include <fcntl.h>
+#include <sys/file.h>
+#include <sys/statvfs.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <cstring>
@@ -101,6 +104,53 @@ void CreateDirectories(const std::string& path) {
   fs::create_directories(path, ec);
   MVS2_CHECK(!ec && fs::is_directory(path), path << ": cannot create folder: " << ec.message());
 }
+
+std::vector<std::string> ListFilesRecursive(const std::string& dir) {
+  std::vector<std::string> files;
+  for (auto it = fs::recursive_directory_iterator(dir, fs::directory_options::follow_directory_symlink);
+       it != fs::recursive_directory_iterator(); ++it) {
+    const std::string leaf = it->path().filename().string();
+    if (!leaf.empty() && leaf[0] == '.') {
+      if (it->is_directory()) it.disable_recursion_pending();
+      continue;
+    }
+    if (it->is_regular_file()) files.push_back(fs::relative(it->path(), dir).generic_string());
+  }
+  std::sort(files.begin(), files.end());
+  return files;
+}
+
+std::string PathRelativeTo(const std::string& path, const std::string& root) {
+  const fs::path p(path);
+  if (!p.is_absolute()) return path;
+  fs::path base = fs::absolute(root).lexically_normal();
+  if (base.filename().empty() && base.has_parent_path()) base = base.parent_path();  // "/a/b/" from "/a/b/."
+  const fs::path relative = p.lexically_normal().lexically_relative(base);
+  return relative.empty() ? path : relative.generic_string();
+}
+
+uint64_t FreeSpaceBytes(const std::string& path) {
+  struct statvfs info {};
+  MVS2_CHECK(::statvfs(path.c_str(), &info) == 0, path << ": cannot query free space: " << std::strerror(errno));
+  return static_cast<uint64_t>(info.f_bavail) * info.f_frsize;
+}
+
+void RemoveAll(const std::string& path) {
+  std::error_code ec;
+  fs::remove_all(path, ec);
+  MVS2_CHECK(!ec, path << ": cannot remove: " << ec.message());
+}
+
+FileLock::FileLock(const std::string& path) : path_(path) {
+  fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  MVS2_CHECK(fd_ >= 0, path << ": cannot open the lock file: " << std::strerror(errno));
+}
+
+FileLock::~FileLock() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+bool FileLock::TryLock() { return ::flock(fd_, LOCK_EX | LOCK_NB) == 0; }
 
 std::string ExecutableDir() {
   std::error_code error;

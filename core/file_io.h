@@ -4,9 +4,11 @@
 // never a partial one that a rerun would trust.
 #pragma once
 
+#include <cstdint>
 #include <functional>
 #include <iosfwd>
 #include <string>
+#include <vector>
 
 namespace mvs2 {
 
@@ -32,5 +34,38 @@ std::string ExecutableDir();
 
 // The temporary name used for `path`: same folder, ".NAME.tmp-PID-N.EXT".
 std::string TemporaryPathFor(const std::string& path);
+
+// Every regular file under `dir` whose name and folders do not start with '.', relative and '/'-separated,
+// sorted; folder links are followed.
+std::vector<std::string> ListFilesRecursive(const std::string& dir);
+
+// An absolute `path` written relative to `root` ("../shared/x" where needed), for records and reports that must
+// not name one machine's folders; a relative path is returned as it is.
+std::string PathRelativeTo(const std::string& path, const std::string& root);
+
+// Bytes an unprivileged process may still write on the filesystem of `path`; throws naming it.
+uint64_t FreeSpaceBytes(const std::string& path);
+
+// Removes a file or a folder with everything in it; a missing path is fine, a failure throws naming it.
+void RemoveAll(const std::string& path);
+
+// An exclusive advisory lock (flock) on a file, created when missing, held until the object is destroyed (or
+// the process ends): it tells two processes that work in one folder apart.
+class FileLock {
+ public:
+  // Opens (creates) `path`; throws naming it when it cannot.
+  explicit FileLock(const std::string& path);
+  ~FileLock();
+  FileLock(const FileLock&) = delete;
+  FileLock& operator=(const FileLock&) = delete;
+
+  // Takes the lock without waiting; false when another process holds it.
+  bool TryLock();
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+  int fd_ = -1;
+};
 
 }  // namespace mvs2

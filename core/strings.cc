@@ -1,0 +1,66 @@
+#include "core/strings.h"
+
+#include <cstdint>
+#include <iomanip>
+#include <sstream>
+
+namespace mvs2 {
+
+std::string JoinStrings(const std::vector<std::string>& items, const std::string& sep, size_t max_items) {
+  std::string out;
+  for (size_t i = 0; i < items.size(); ++i) {
+    if (max_items > 0 && i == max_items) {
+      out += sep + "and " + std::to_string(items.size() - max_items) + " more";
+      break;
+    }
+    if (i > 0) out += sep;
+    out += items[i];
+  }
+  return out;
+}
+
+std::vector<std::string> SplitString(const std::string& text, char sep) {
+  std::vector<std::string> items;
+  if (text.empty()) return items;
+  std::string item;
+  std::istringstream in(text);
+  while (std::getline(in, item, sep)) items.push_back(item);
+  return items;
+}
+
+std::string FormatExact(double value) {
+  std::ostringstream out;
+  out << std::setprecision(17) << value;
+  return out.str();
+}
+
+std::string FirstLine(const std::string& message) { return message.substr(0, message.find('\n')); }
+
+std::string Base64(const std::string& bytes) {
+  static const char kAlphabet[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.reserve((bytes.size() + 2) / 3 * 4);
+  size_t i = 0;
+  for (; i + 2 < bytes.size(); i += 3) {
+    const uint32_t v = (uint8_t(bytes[i]) << 16) | (uint8_t(bytes[i + 1]) << 8) | uint8_t(bytes[i + 2]);
+    out += kAlphabet[(v >> 18) & 63];
+    out += kAlphabet[(v >> 12) & 63];
+    out += kAlphabet[(v >> 6) & 63];
+    out += kAlphabet[v & 63];
+  }
+  if (i + 1 == bytes.size()) {
+    const uint32_t v = uint8_t(bytes[i]) << 16;
+    out += kAlphabet[(v >> 18) & 63];
+    out += kAlphabet[(v >> 12) & 63];
+    out += "==";
+  } else if (i + 2 == bytes.size()) {
+    const uint32_t v = (uint8_t(bytes[i]) << 16) | (uint8_t(bytes[i + 1]) << 8);
+    out += kAlphabet[(v >> 18) & 63];
+    out += kAlphabet[(v >> 12) & 63];
+    out += kAlphabet[(v >> 6) & 63];
+    out += '=';
+  }
+  return out;
+}
+
+}  // namespace mvs2

@@ -1,0 +1,27 @@
+// Small string helpers shared by every layer: joining and splitting lists, numbers written so that they read
+// back exactly, the first line of a message, and Base64 (RFC 4648) for data embedded in text files.
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace mvs2 {
+
+// items joined by `sep`; with max_items > 0 and more items than that, the first max_items and
+// "<sep>and N more".
+std::string JoinStrings(const std::vector<std::string>& items, const std::string& sep, size_t max_items = 0);
+
+// The pieces of `text` between the separators; empty text gives no pieces, a trailing separator no empty last
+// piece ("a,b," gives {"a", "b"}, "a,,b" gives {"a", "", "b"}).
+std::vector<std::string> SplitString(const std::string& text, char sep);
+
+// 17 significant digits: the double reads back bit for bit (records, command lines of colmap).
+std::string FormatExact(double value);
+
+// Up to the first newline: colmap failures append their log's tail to the message, which stays in the log.
+std::string FirstLine(const std::string& message);
+
+// Standard Base64 with '=' padding.
+std::string Base64(const std::string& bytes);
+
+}  // namespace mvs2

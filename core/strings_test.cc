@@ -1,0 +1,48 @@
+#include "core/strings.h"
+
+#include <gtest/gtest.h>
+
+namespace mvs2 {
+namespace {
+
+TEST(Strings, JoinWithAndWithoutALimit) {
+  EXPECT_EQ(JoinStrings({}, ", "), "");
+  EXPECT_EQ(JoinStrings({"a"}, ", "), "a");
+  EXPECT_EQ(JoinStrings({"a", "b", "c"}, ", "), "a, b, c");
+  EXPECT_EQ(JoinStrings({"a", "b", "c"}, ", ", 3), "a, b, c");
+  EXPECT_EQ(JoinStrings({"a", "b", "c", "d"}, "; ", 2), "a; b; and 2 more");
+}
+
+TEST(Strings, SplitKeepsInnerEmptyPiecesButNoTrailingOne) {
+  EXPECT_TRUE(SplitString("", '\t').empty());
+  EXPECT_EQ(SplitString("a\tb", '\t'), (std::vector<std::string>{"a", "b"}));
+  EXPECT_EQ(SplitString("a,,b", ','), (std::vector<std::string>{"a", "", "b"}));
+  EXPECT_EQ(SplitString("a,b,", ','), (std::vector<std::string>{"a", "b"}));
+  EXPECT_EQ(SplitString(JoinStrings({"x y", "z"}, "\t"), '\t'), (std::vector<std::string>{"x y", "z"}));
+}
+
+TEST(Strings, ExactNumbersReadBackBitForBit) {
+  for (const double value : {0.1, 1.0 / 3.0, 2.5, 1e-300, 123456789.123456789, -0.0}) {
+    EXPECT_EQ(std::stod(FormatExact(value)), value) << FormatExact(value);
+  }
+  EXPECT_EQ(FormatExact(0.1), "0.10000000000000001");
+  EXPECT_EQ(FormatExact(3), "3");
+}
+
+TEST(Strings, FirstLineStopsAtTheFirstNewline) {
+  EXPECT_EQ(FirstLine("colmap mapper failed\nlog tail\nmore"), "colmap mapper failed");
+  EXPECT_EQ(FirstLine("one line"), "one line");
+  EXPECT_EQ(FirstLine(""), "");
+}
+
+TEST(Strings, Base64MatchesRfc4648) {
+  EXPECT_EQ(Base64(""), "");
+  EXPECT_EQ(Base64("f"), "Zg==");
+  EXPECT_EQ(Base64("fo"), "Zm8=");
+  EXPECT_EQ(Base64("foo"), "Zm9v");
+  EXPECT_EQ(Base64("foobar"), "Zm9vYmFy");
+  EXPECT_EQ(Base64(std::string("\xff\x00\x80", 3)), "/wCA");
+}
+
+}  // namespace
+}  // namespace mvs2
