@@ -45,7 +45,7 @@
 #include "network/plane_sweep.h"
 #include "network/scene_inference.h"
 #include "network/training.h"
-#include "pipelines/eval_depth.h"
+#include "pipelines/eval/depth.h"
 
 namespace fs = std::filesystem;
 namespace po = boost::program_options;

@@ -26,10 +26,10 @@
 #include "bench/bench_docs.h"
 #include "core/file_io.h"
 #include "core/startup.h"
-#include "pipelines/eval_cloud.h"
-#include "pipelines/synth_render.h"
-#include "pipelines/synth_workspace.h"
-#include "pipelines/synth_writer.h"
+#include "pipelines/eval/cloud.h"
+#include "pipelines/synth/render.h"
+#include "pipelines/synth/workspace.h"
+#include "pipelines/synth/writer.h"
 
 namespace fs = std::filesystem;
 namespace po = boost::program_options;

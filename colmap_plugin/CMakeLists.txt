@@ -21,6 +21,10 @@ mvs2_library(mvs2_colmap_plugin
   PRIVATE_LIBS Ceres::ceres PNG::PNG JPEG::JPEG TIFF::TIFF SQLite::SQLite3)
 
 if(MVS2_BUILD_TESTS)
+  # testing.h: generated models and model comparison for the tests of this layer and of those above it.
+  add_library(mvs2_colmap_plugin_testing STATIC testing.cc)
+  target_link_libraries(mvs2_colmap_plugin_testing PUBLIC mvs2_colmap_plugin mvs2_test_main)
+  mvs2_target_warnings(mvs2_colmap_plugin_testing)
   mvs2_test(colmap_plugin_test
     SOURCES
       alignment_test.cc
@@ -29,9 +33,8 @@ if(MVS2_BUILD_TESTS)
       dense_io_test.cc
       depth_range_test.cc
       sparse_model_test.cc
-      testing.cc
       view_selection_test.cc
-    LIBS mvs2_colmap_plugin)
+    LIBS mvs2_colmap_plugin_testing)
   # OpenCV's imgcodecs is the reference decoder and encoder of these tests; PLY reader tests beside them.
   find_package(OpenCV 4 REQUIRED COMPONENTS core imgcodecs)
   mvs2_test(image_codecs_test
@@ -39,14 +42,4 @@ if(MVS2_BUILD_TESTS)
       image_codecs_test.cc
     LIBS mvs2_colmap_plugin opencv_core opencv_imgcodecs PNG::PNG)
   target_include_directories(image_codecs_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
-endif()
-
-if(MVS2_BUILD_TESTS)
-  # Command-line tests: they run the built pipelines/mvs2.
-  mvs2_test(colmap_plugin_cli_test
-    SOURCES
-      cli_model_test.cc
-      testing.cc
-    LIBS mvs2_colmap_plugin)
-  add_dependencies(colmap_plugin_cli_test mvs2)
 endif()

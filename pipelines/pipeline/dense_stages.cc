@@ -1,0 +1,114 @@
+// The stages that make the dense result: depth (the network), fusion, mesh (colmap poisson_mesher), report.
+#include <sys/resource.h>
+
+#include <filesystem>
+#include <optional>
+
+#include "colmap_plugin/colmap_runner.h"
+#include "core/error.h"
+#include "core/file_io.h"
+#include "core/strings.h"
+#include "pipelines/patch_match_stereo/patch_match_stereo.h"
+#include "pipelines/pipeline/report.h"
+#include "pipelines/pipeline/runner.h"
+#include "pipelines/stereo_fusion/stereo_fusion.h"
+
+namespace fs = std::filesystem;
+
+namespace mvs2 {
+namespace pipeline {
+
+void Pipeline::RunDepthStage(StageRecord* record) {
+  // The maps of an interrupted run are complete files (written atomically) and are reused when that run had
+  // these options; any other maps are stale.
+  const std::string started = (fs::path(out_) / ".mvs2" / "depth.started").string();
+  StageRecord current;
+  current.options = record->options;
+  const std::optional<StageRecord> previous = ReadRecord(started);
+  if (!previous || previous->options != current.options) {
+    for (const char* dir : {"depth_maps", "normal_maps", "confidence_maps", "occlusion_maps"}) {
+      RemoveAll(fs::path(out_) / "stereo" / dir);
+    }
+    WriteRecord(started, current);
+  }
+  PatchMatchStereoOptions pms;
+  pms.workspace_path = out_;
+  pms.max_image_size = -1;  // the undistorter already applied it
+  pms.geom_consistency = true;
+  pms.num_depths = settings_.preset.num_depths;
+  pms.num_views = settings_.preset.num_views;
+  pms.weights = settings_.weights;
+  pms.device = options_.device;
+  pms.num_threads = options_.num_threads;
+  pms.memory_budget_gb = options_.memory_budget_gb;
+  pms.adapt_iters = options_.adapt_iters;
+  pms.verbose = options_.verbose;
+  const PatchMatchStereoSummary result = RunPatchMatchStereo(pms);
+  for (const std::string& skipped : result.skipped) Note("no depth map for " + skipped);
+  record->results["depth_maps"] = std::to_string(result.num_images);
+  record->results["detail"] = std::to_string(result.num_images) + " depth maps" +
+                              (result.num_resumed > 0 ? " (" + std::to_string(result.num_resumed) + " resumed)" : "");
+  summary_.num_depth_maps = result.num_images;
+}
+
+void Pipeline::RunFusionStage(StageRecord* record) {
+  StereoFusionOptions fusion;
+  fusion.workspace_path = out_;
+  fusion.output_path = (fs::path(out_) / "fused.ply").string();
+  fusion.input_type = "geometric";
+  fusion.fusion = settings_.preset.fusion;
+  fusion.filters = settings_.preset.filters;
+  const StereoFusionSummary result = RunStereoFusion(fusion);
+  if (result.num_points == 0) Note("the fusion kept no points: the depth maps do not agree across views");
+  record->results["points"] = std::to_string(result.num_points);
+  record->results["detail"] = std::to_string(result.num_points) + " points from " + std::to_string(result.num_images) +
+                              " depth maps";
+  summary_.num_points = result.num_points;
+}
+
+void Pipeline::RunMeshStage(StageRecord* record) {
+  const fs::path target = fs::path(out_) / "meshed-poisson.ply";
+  RemoveAll(target);
+  if (summary_.num_points == 0) {
+    Note("no mesh: the fused cloud is empty");
+    record->results["detail"] = "skipped: no points";
+    return;
+  }
+  // poisson_mesher writes in place, so it writes a temporary name that is renamed once complete.
+  const std::string tmp = (fs::path(out_) / ".mvs2" / "meshed-poisson.tmp.ply").string();
+  const std::string log_path = (fs::path(out_) / ".mvs2" / "logs" / "poisson_mesher.log").string();
+  try {
+    colmap::RunColmapStep(settings_.colmap, "poisson_mesher",
+                          {"--log_to_stderr", "1", "--input_path", (fs::path(out_) / "fused.ply").string(),
+                           "--output_path", tmp, "--PoissonMeshing.num_threads", "1"},
+                          log_path);
+  } catch (const Error& e) {
+    throw Error(FirstLine(e.what()));
+  }
+  MVS2_CHECK(fs::is_regular_file(tmp), "colmap poisson_mesher wrote no mesh (log: " << log_path << ")");
+  fs::rename(tmp, target);
+  summary_.mesh_path = target.string();
+  record->results["detail"] = target.string();
+}
+
+void Pipeline::RunReportStage(StageRecord* record) {
+  report::ReportInput input;
+  input.workspace_path = out_;
+  input.image_path = options_.image_path;
+  input.num_input_images = static_cast<int>(images_.size());
+  input.dropped_images = summary_.dropped_images;
+  input.warnings = summary_.notes;
+  for (const StageResult& stage : summary_.stages) {
+    input.stages.push_back({stage.name, stage.ran ? "ran" : "skipped (done before)", stage.seconds, stage.detail});
+  }
+  input.total_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  input.peak_memory_gb = usage.ru_maxrss / (1024.0 * 1024.0);
+  summary_.report_path = (fs::path(out_) / "report.html").string();
+  const report::ReportSummary result = report::WriteReport(summary_.report_path, input);
+  record->results["detail"] = std::to_string(result.num_views) + " views, " +
+                              std::to_string(result.html_bytes / 1024) + " KiB";
+}
+}  // namespace pipeline
+}  // namespace mvs2

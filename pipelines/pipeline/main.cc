@@ -1,0 +1,107 @@
+// `mvs2-pipeline IMAGES OUT [options]`: photos in, a COLMAP dense workspace with fused.ply and report.html out.
+#include <exception>
+#include <iostream>
+#include <optional>
+#include <string>
+
+#include <boost/program_options.hpp>
+
+#include "core/error.h"
+#include "core/startup.h"
+#include "core/strings.h"
+#include "pipelines/pipeline/pipeline.h"
+
+namespace po = boost::program_options;
+
+namespace {
+
+const char kUsage[] =
+    "Usage: mvs2-pipeline IMAGES OUT [options]\n"
+    "Reconstructs a dense coloured point cloud from the photos in IMAGES: structure from motion (colmap),\n"
+    "undistortion, MVS2 network depth maps with cross-view consistency, fusion (OUT/fused.ply + .vis),\n"
+    "optionally a Poisson mesh (--mesh), and OUT/report.html. Rerunning resumes: finished stages are skipped,\n"
+    "a stage whose options changed runs again with every stage after it. See docs/PIPELINE.md.";
+
+// Errors are one line: the first line of the message (colmap failures name their log, which has the rest).
+int Fail(const std::string& message, int code) {
+  std::cerr << "error: mvs2-pipeline: " << mvs2::FirstLine(message) << std::endl;
+  return code;
+}
+
+template <typename T>
+void SetIfGiven(const po::variables_map& vm, const char* name, std::optional<T>* target) {
+  if (vm.count(name)) *target = vm[name].as<T>();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  mvs2::InitProcess();
+  mvs2::PipelineOptions options;
+  int single_camera = 1;
+  po::options_description desc("Options");
+  // clang-format off
+  desc.add_options()
+    ("help,h", "print this help")
+    ("quality", po::value(&options.quality)->default_value(options.quality),
+     "preset: fast | default | high (sets the four options below; explicit values win)")
+    ("max_image_size", po::value<int>(), "longest image side for depth (undistorter downscales); -1 = keep")
+    ("num_depths", po::value<int>(), "depth planes of the network")
+    ("num_views", po::value<int>(), "source views per reference image; 0 = the weights' group size minus one (the presets' choice)")
+    ("min_num_pixels", po::value<int>(), "fusion: views that must agree on a point")
+    ("weights", po::value(&options.weights), "network checkpoint (default: models/mvs2_default.pt, $MVS2_WEIGHTS)")
+    ("device", po::value(&options.device)->default_value(options.device), "cpu | cuda")
+    ("adapt_iters", po::value(&options.adapt_iters)->default_value(options.adapt_iters),
+     "self-supervised fine-tuning steps on this scene before predicting")
+    ("memory_budget_gb", po::value(&options.memory_budget_gb)->default_value(options.memory_budget_gb),
+     "network memory budget (feature cache, chunked cost volumes)")
+    ("mesh", po::bool_switch(&options.mesh), "also write OUT/meshed-poisson.ply (colmap poisson_mesher)")
+    ("threads", po::value(&options.num_threads)->default_value(options.num_threads), "-1 = all cores")
+    ("camera_model", po::value(&options.camera_model)->default_value(options.camera_model), "COLMAP camera model for SfM")
+    ("single_camera", po::value(&single_camera)->default_value(single_camera), "1: one camera for all photos, 0: one per photo")
+    ("matcher", po::value(&options.matcher)->default_value(options.matcher), "auto | exhaustive | sequential")
+    ("sparse", po::value(&options.sparse_path), "existing COLMAP model of these photos: skip SfM")
+    ("align_to", po::value(&options.align_to),
+     "reference model of the same images: move the result into its frame (similarity of camera centres)")
+    ("colmap_path", po::value(&options.colmap_binary)->default_value(options.colmap_binary), "the colmap executable")
+    ("overwrite", po::bool_switch(&options.overwrite), "replace a reconstruction of other photos in OUT")
+    ("stop_after", po::value(&options.stop_after), "stop after this stage: check, sfm, align, depth, fusion, mesh, report")
+    ("min_free_space_gb", po::value<double>(), "free space required before each heavy stage (default: an estimate)")
+    ("quiet", "only the summary and errors");
+  // clang-format on
+  po::options_description hidden;
+  hidden.add_options()("images", po::value(&options.image_path))("out", po::value(&options.output_path));
+  po::options_description all;
+  all.add(desc).add(hidden);
+  po::positional_options_description positional;
+  positional.add("images", 1).add("out", 1);
+  po::variables_map vm;
+  try {
+    po::store(po::command_line_parser(argc, argv).options(all).positional(positional).run(), vm);
+    if (vm.count("help")) {
+      std::cout << kUsage << "\n\n" << desc << std::endl;
+      return 0;
+    }
+    po::notify(vm);
+  } catch (const po::error& e) {
+    return Fail(std::string(e.what()) + " (see mvs2-pipeline --help)", 2);
+  }
+  if (options.image_path.empty() || options.output_path.empty()) {
+    return Fail("expected two arguments, IMAGES and OUT (see mvs2-pipeline --help)", 2);
+  }
+  SetIfGiven(vm, "max_image_size", &options.max_image_size);
+  SetIfGiven(vm, "num_depths", &options.num_depths);
+  SetIfGiven(vm, "num_views", &options.num_views);
+  SetIfGiven(vm, "min_num_pixels", &options.min_num_pixels);
+  SetIfGiven(vm, "min_free_space_gb", &options.min_free_space_gb);
+  if (single_camera != 0 && single_camera != 1) return Fail("--single_camera must be 0 or 1", 2);
+  options.single_camera = single_camera == 1;
+  options.verbose = vm.count("quiet") == 0;
+  try {
+    const mvs2::PipelineSummary summary = mvs2::RunPipeline(options);
+    std::cout << mvs2::FormatPipelineSummary(summary) << std::flush;
+    return 0;
+  } catch (const std::exception& e) {
+    return Fail(e.what(), 1);
+  }
+}

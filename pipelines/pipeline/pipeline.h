@@ -1,0 +1,104 @@
+// `mvs2-pipeline IMAGES OUT`: a folder of photos in, a COLMAP dense workspace with a fused point cloud out.
+//
+// Stages, in order (each records its completion with its options in OUT/.mvs2/NAME.done, written atomically
+// after the stage's outputs):
+//   check      the photos: image files readable and complete, enough of them, one size (single camera)
+//   sfm        colmap feature_extractor, matcher, mapper and image_undistorter (or, with --sparse,
+//   undistort  only colmap image_undistorter from the given model)
+//   align      with --align_to: the model moved into a reference model's frame by camera centres
+//   depth      RunPatchMatchStereo: view selection, depth ranges, network depth, cross-view consistency
+//   fusion     RunStereoFusion: OUT/fused.ply + OUT/fused.ply.vis
+//   mesh       colmap poisson_mesher (with --mesh): OUT/meshed-poisson.ply
+//   report     OUT/report.html
+// A rerun skips every stage whose record matches its current options; the first stage whose options changed
+// (or that never finished) runs again, and so does every stage after it. A stage's record is removed before
+// it starts, so an interrupted run (Ctrl-C, kill) leaves nothing a rerun would trust. OUT/.mvs2/input holds
+// the fingerprint of the photos; an OUT made from other photos is refused unless `overwrite`.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "pipelines/pipeline/presets.h"
+
+namespace mvs2 {
+
+struct PipelineOptions {
+  std::string image_path;   // the photos (searched recursively)
+  std::string output_path;  // OUT: becomes a COLMAP dense workspace
+
+  // Preset for everything below that is left unset.
+  std::string quality = "default";
+  std::optional<int> max_image_size;  // -1 = keep the photos' size
+  std::optional<int> num_depths;
+  std::optional<int> num_views;
+  std::optional<int> min_num_pixels;  // fusion: views that must agree on a point
+
+  // Network checkpoint; empty = network::DefaultWeightsPath().
+  std::string weights;
+  std::string device = "cpu";
+  // Self-supervised fine-tuning steps on the scene before predicting (0 = none).
+  int adapt_iters = 0;
+  // Memory budget of the network in GB (feature cache, chunked cost volumes).
+  double memory_budget_gb = 4.0;
+  // Also run colmap poisson_mesher.
+  bool mesh = false;
+  // -1 = all cores.
+  int num_threads = -1;
+
+  // SfM (ignored with sparse_path).
+  std::string camera_model = "SIMPLE_RADIAL";
+  bool single_camera = true;
+  std::string matcher = "auto";  // auto | exhaustive | sequential
+  // An existing COLMAP model (folder with cameras/images/points3D, or its parent with 0/): SfM is skipped and
+  // the photos are undistorted with this model.
+  std::string sparse_path;
+  // The colmap executable: a name searched on PATH or a path.
+  std::string colmap_binary = "colmap";
+  // A model of (some of) the same images in the frame the result should have (ground truth, a georeferenced
+  // model): the workspace's model is moved into it by the similarity that best maps its camera centres onto
+  // the reference's, before depth, so fused.ply is in that frame. Empty = the SfM frame.
+  std::string align_to;
+
+  // Start over in an OUT that holds another reconstruction (its stage records and outputs are removed).
+  bool overwrite = false;
+  // Stop after this stage ("" = run all): check, sfm/undistort, depth, fusion, mesh, report.
+  std::string stop_after;
+  // Free space OUT must have before each heavy stage, in GB; unset = an estimate from the images' sizes.
+  std::optional<double> min_free_space_gb;
+  // Fail when fewer than this many images are registered (at least 3).
+  int min_registered_images = 3;
+  bool verbose = true;
+};
+
+struct StageResult {
+  std::string name;
+  bool ran = false;      // false: skipped, its record matched
+  double seconds = 0.0;  // of the run that produced the outputs (the recorded one when skipped)
+  std::string detail;    // one line, e.g. "16 of 16 images registered"
+};
+
+struct PipelineSummary {
+  std::vector<StageResult> stages;
+  int num_input_images = 0;
+  std::vector<std::string> skipped_files;   // non-image files in IMAGES
+  std::vector<std::string> registered_images;
+  std::vector<std::string> dropped_images;  // not registered by SfM
+  std::vector<std::string> notes;           // warnings and notes, also in the report
+  int num_depth_maps = 0;
+  size_t num_points = 0;
+  double seconds = 0.0;
+  double peak_memory_gb = 0.0;           // this process (getrusage)
+  double peak_child_memory_gb = 0.0;     // the largest colmap child
+  std::string fused_path, mesh_path, report_path;
+};
+
+// Runs (or resumes) the pipeline. Bad input throws mvs2::Error with a one-line message naming the file or
+// option and the problem.
+PipelineSummary RunPipeline(const PipelineOptions& options);
+
+// The final summary as printed by mvs2-pipeline.
+std::string FormatPipelineSummary(const PipelineSummary& summary);
+
+}  // namespace mvs2

@@ -1,0 +1,25 @@
+// The quality presets of mvs2-pipeline (--quality fast|default|high): what each fixes, in one place
+// (docs/PIPELINE.md has the table).
+#pragma once
+
+#include <string>
+
+#include "fusion/fusion.h"
+#include "fusion/point_filters.h"
+
+namespace mvs2 {
+
+// The settings a quality preset fixes.
+struct QualityPreset {
+  std::string name;
+  int max_image_size = 1600;  // image_undistorter's longest side
+  int num_depths = 96;        // depth planes of the network
+  int num_views = 0;          // source views per reference; 0 = the weights' group size minus one
+  fusion::FusionOptions fusion;
+  fusion::PointFilterOptions filters;
+};
+
+// "fast", "default" or "high"; anything else throws naming it.
+QualityPreset GetQualityPreset(const std::string& name);
+
+}  // namespace mvs2

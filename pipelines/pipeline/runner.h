@@ -1,0 +1,75 @@
+// The stages of one mvs2-pipeline run and the state they share (internal to pipelines/pipeline/): runner.cc
+// orchestrates (options, OUT, the stage list, records and resume), input_stages.cc holds the stages that make
+// the model (check, sfm, undistort, align), dense_stages.cc those that make the dense result (depth, fusion,
+// mesh, report).
+#pragma once
+
+#include <chrono>
+#include <functional>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "colmap_plugin/colmap_runner.h"
+#include "pipelines/pipeline/pipeline.h"
+#include "pipelines/pipeline/stage_record.h"
+
+namespace mvs2 {
+namespace pipeline {
+
+struct Settings {
+  QualityPreset preset;
+  std::string weights;
+  std::string weights_hash;
+  std::string colmap;
+};
+
+class Pipeline {
+ public:
+  explicit Pipeline(const PipelineOptions& options) : options_(options), out_(options.output_path) {}
+
+  PipelineSummary Run();
+
+ private:
+  struct Stage {
+    std::string name;
+    std::string what;  // shown on the progress line
+    KeyValues options;
+    std::function<void(StageRecord*)> run;  // fills results
+    std::function<void(const StageRecord&)> restore;  // from a record, when skipped
+    std::function<double()> space_gb;  // free space needed before it runs; null = no check
+  };
+
+  void CheckOptions();
+  void PrepareOutput(const std::string& fingerprint);
+  std::string FingerprintPhotos(std::vector<std::string>* images, std::vector<std::string>* others);
+  void CheckImages(StageRecord* record);
+  void RestoreCheck(const StageRecord& record);
+  // The colmap driver's settings from the pipeline's options (SfM and the known-pose triangulation).
+  colmap::SfmOptions SfmSettings();
+  void RunSfmStage(StageRecord* record);
+  void RunUndistortStage(StageRecord* record);
+  void RestoreRegistration(const StageRecord& record);
+  void RunAlignStage(StageRecord* record);
+  void RunDepthStage(StageRecord* record);
+  void RunFusionStage(StageRecord* record);
+  void RunMeshStage(StageRecord* record);
+  void RunReportStage(StageRecord* record);
+  void ClearDenseWorkspace();
+  void Note(const std::string& text);
+  std::ostream& log() { return options_.verbose ? std::cout : null_; }
+
+  PipelineOptions options_;
+  std::string out_;
+  Settings settings_;
+  PipelineSummary summary_;
+  std::vector<std::string> images_;  // the photos, relative names
+  int max_width_ = 0, max_height_ = 0;
+  double image_bytes_ = 0;
+  std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+  std::ostringstream null_;
+};
+
+}  // namespace pipeline
+}  // namespace mvs2
