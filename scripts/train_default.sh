@@ -53,10 +53,14 @@ if [ "${1:-}" = "--background" ]; then
 fi
 
 [ -x "$mvs2" ] || { echo "train_default: $mvs2 not found: build the 'mvs2' target first (MVS2_BUILD_DIR)" >&2; exit 1; }
-mary_rose="$shared/train/mary_rose"
-[ -d "$mary_rose/images" ] || { echo "train_default: $mary_rose not found (MVS2_SHARED_DATA)" >&2; exit 1; }
 mkdir -p "$data"
 cd "$root"
+# From here on the data's paths are relative to the project root, the folder training runs in: the log and the
+# report (docs/training/) name no folder of this machine.
+data="$(realpath -m --relative-to="$root" "$data")"
+shared="$(realpath -m --relative-to="$root" "$shared")"
+mary_rose="$shared/train/mary_rose"
+[ -d "$mary_rose/images" ] || { echo "train_default: $mary_rose not found (MVS2_SHARED_DATA)" >&2; exit 1; }
 
 # name | mvs2 synth flags. Scenes, camera paths, elevations, lighting gains, noise and sizes all vary.
 train_scenes=(

@@ -15,7 +15,6 @@
 
 #include "core/error.h"
 #include "core/file_io.h"
-#include "core/strings.h"
 
 namespace fs = std::filesystem;
 
@@ -36,6 +35,20 @@ std::string Fixed(double value, int digits) {
   std::ostringstream out;
   out << std::fixed << std::setprecision(digits) << value;
   return out.str();
+}
+
+// A path as the report shows it: relative to the working directory when absolute (core/file_io.h).
+std::string Shown(const std::string& path) { return PathRelativeTo(path, "."); }
+
+// The command line with every absolute path argument (also as --option=PATH) written relative.
+std::string ShownCommandLine(const std::vector<std::string>& args) {
+  std::string line;
+  for (const std::string& arg : args) {
+    const size_t eq = arg.rfind("--", 0) == 0 ? arg.find('=') : std::string::npos;
+    const std::string shown = eq == std::string::npos ? Shown(arg) : arg.substr(0, eq + 1) + Shown(arg.substr(eq + 1));
+    line += (line.empty() ? "" : " ") + shown;
+  }
+  return line;
 }
 
 std::string Duration(double seconds) {
@@ -227,15 +240,15 @@ void WriteTrainingReport(const std::string& markdown_path, const TrainingReport&
   }
   out << "| started | " << report.started_utc << " |\n";
   out << "| updated | " << report.updated_utc << " |\n";
-  out << "| checkpoint | `" << report.checkpoint_path << "` |\n";
-  out << "| resumable state | `" << report.state_path << "` |\n\n";
-  out << "Command line:\n\n```\n" << JoinStrings(report.command_line, " ") << "\n```\n\n";
+  out << "| checkpoint | `" << Shown(report.checkpoint_path) << "` |\n";
+  out << "| resumable state | `" << Shown(report.state_path) << "` |\n\n";
+  out << "Command line:\n\n```\n" << ShownCommandLine(report.command_line) << "\n```\n\n";
 
   auto data_table = [&out](const std::vector<WorkspaceSummary>& data) {
     out << "| workspace | views | references | cached size | sparse points | depth ranges | neighbours | ground truth |\n";
     out << "|---|---|---|---|---|---|---|---|\n";
     for (const WorkspaceSummary& w : data) {
-      out << "| `" << w.path << "` | " << w.num_views << " | " << w.num_references << " | " << w.image_width << "x"
+      out << "| `" << Shown(w.path) << "` | " << w.num_views << " | " << w.num_references << " | " << w.image_width << "x"
           << w.image_height << " | " << w.num_points << " | " << w.depth_range_source << " | " << w.neighbor_source
           << " | " << (w.has_ground_truth ? "yes" : "no") << " |\n";
     }

@@ -47,7 +47,9 @@ struct TrainingReport {
 };
 
 // Writes `markdown_path` and, beside it, NAME_loss.png and (with validation results) NAME_validation.png,
-// where NAME is the Markdown file's stem. Creates the folder.
+// where NAME is the Markdown file's stem. Creates the folder. Absolute paths (checkpoint, state, workspaces,
+// the command line's arguments) are written relative to the working directory, the project root when the
+// recipe trains (scripts/train_default.sh), so that a committed report names no folder of one machine.
 void WriteTrainingReport(const std::string& markdown_path, const TrainingReport& report);
 
 }  // namespace train
