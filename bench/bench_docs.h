@@ -1,7 +1,11 @@
-// docs/BENCHMARKS.md upkeep shared by the benchmarks: each owns one "## ..." section and rewrites only it.
+// Shared by the benchmarks: docs/BENCHMARKS.md upkeep (each owns one "## ..." section and rewrites only it) and
+// the scratch folder of a run.
 #pragma once
 
+#include <stdlib.h>
+
 #include <filesystem>
+#include <stdexcept>
 #include <string>
 
 #include "core/file_io.h"
@@ -23,6 +27,34 @@ inline void ReplaceSection(const std::string& docs, const std::string& heading, 
   }
   WriteTextFileAtomic(docs, text);
 }
+
+// The scratch folder of one run: `given` (--work DIR) when not empty, created and kept; else a fresh folder
+// $TMPDIR/mvs2-NAME-XXXXXX of this run's own, removed when the object dies, so that two runs never share files.
+class ScratchDir {
+ public:
+  ScratchDir(const std::string& name, const std::string& given) : keep_(!given.empty()) {
+    if (keep_) {
+      path_ = given;
+      CreateDirectories(path_);
+      return;
+    }
+    std::string pattern = (std::filesystem::temp_directory_path() / ("mvs2-" + name + "-XXXXXX")).string();
+    if (::mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("cannot create a scratch folder " + pattern);
+    path_ = pattern;
+  }
+  ~ScratchDir() {
+    if (keep_) return;
+    std::error_code ec;
+    std::filesystem::remove_all(path_, ec);
+  }
+  ScratchDir(const ScratchDir&) = delete;
+  ScratchDir& operator=(const ScratchDir&) = delete;
+  const std::string& path() const { return path_; }
+
+ private:
+  bool keep_;
+  std::string path_;
+};
 
 }  // namespace bench
 }  // namespace mvs2

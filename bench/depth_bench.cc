@@ -273,7 +273,7 @@ int Main(int argc, char** argv) {
   std::vector<std::string> ablations;
   std::string ablation_note;
   std::vector<std::string> scene_dirs;
-  std::string weights, work = "/tmp/mvs2_depth_bench", docs, adapt_list = "0,20,50", command, weights_label;
+  std::string weights, work, docs, adapt_list = "0,20,50", command, weights_label;
   int num_depths = 0, sources = 4, threads = 2, adapt_scenes = 2, window = 7;
   uint64_t untrained_seed = 7;
   po::options_description desc("depth_bench");
@@ -289,7 +289,8 @@ int Main(int argc, char** argv) {
       "adaptation steps K to try, comma separated (K = 0 is the trained row); empty = no curve")(
       "adapt_scenes", po::value(&adapt_scenes)->default_value(adapt_scenes),
       "the adaptation curve on the first N scenes (-1 = all)")(
-      "work", po::value(&work)->default_value(work), "scratch folder (untrained and adapted checkpoints)")(
+      "work", po::value(&work), "scratch folder for the untrained and adapted checkpoints, kept (default: a fresh "
+      "temporary one, removed at the end)")(
       "docs", po::value(&docs), "markdown file whose Depth section is replaced by the tables")(
       "command", po::value(&command), "the command line to record in the docs (default: this one)")(
       "weights_label", po::value(&weights_label), "how the docs name the weights (default: their path and date)")(
@@ -313,11 +314,9 @@ int Main(int argc, char** argv) {
   if (weights.empty()) weights = network::DefaultWeightsPath();
   MVS2_CHECK(fs::is_regular_file(weights), weights << ": the weights file does not exist");
   const std::vector<int> adapt_iters = ParseIntList(adapt_list, "--adapt_iters");
-  // The weights as the docs name them: relative to the working folder when inside it, with the file's date (a
-  // checkpoint re-exported during training keeps its name).
-  std::string weights_shown = fs::absolute(weights).lexically_normal().string();
-  const std::string relative = fs::path(weights_shown).lexically_relative(fs::current_path()).string();
-  if (!relative.empty() && relative.rfind("..", 0) != 0) weights_shown = relative;
+  // The weights as the docs name them: relative to the working folder (no machine's path in committed docs),
+  // with the file's date (a checkpoint re-exported during training keeps its name).
+  std::string weights_shown = PathRelativeTo(fs::absolute(weights).string(), ".");
   {
     struct stat info {};
     MVS2_CHECK(stat(weights.c_str(), &info) == 0, weights << ": cannot stat the weights file");
@@ -327,7 +326,8 @@ int Main(int argc, char** argv) {
     weights_shown += "` (written " + std::string(stamp) + ")";
   }
   if (!weights_label.empty()) weights_shown = weights_label + "`";
-  CreateDirectories(work);
+  const bench::ScratchDir scratch("depth_bench", work);
+  work = scratch.path();
   const auto bench_start = Clock::now();
 
   // The untrained model: the trained one's architecture, fresh weights from a fixed seed.

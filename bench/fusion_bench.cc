@@ -90,12 +90,12 @@ std::string Fixed(double v, int digits) {
 
 int Main(int argc, char** argv) {
   InitProcess();
-  std::string work = "/tmp/mvs2_fusion_bench", docs;
+  std::string work, docs;
   int threads = 2, repeat = 1;
   synth::SynthOptions synth_options;
   synth_options.verbose = false;
   po::options_description desc("fusion_bench");
-  desc.add_options()("help,h", "help")("work", po::value(&work)->default_value(work), "scratch folder")(
+  desc.add_options()("help,h", "help")("work", po::value(&work), "scratch folder, kept (default: a fresh temporary one, removed at the end)")(
       "threads", po::value(&threads)->default_value(threads), "threads for both fusions")(
       "repeat", po::value(&repeat)->default_value(repeat), "runs per program; the fastest counts")(
       "views", po::value(&synth_options.num_views)->default_value(synth_options.num_views), "views")(
@@ -114,7 +114,8 @@ int Main(int argc, char** argv) {
   const std::string mvs2_binary = (fs::path(self_dir) / ".." / "pipelines" / "mvs2").lexically_normal().string();
   const std::string colmap_binary = colmap::FindColmapBinary();
 
-  CreateDirectories(work);
+  const bench::ScratchDir scratch("fusion_bench", work);
+  work = scratch.path();
   const std::string synth_dir = work + "/scene";
   std::cout << "rendering " << synth_options.scene << " (" << synth_options.num_views << " views, "
             << synth_options.width << "x" << synth_options.height << ")" << std::endl;

@@ -27,6 +27,7 @@
 #include "core/error.h"
 #include "core/pose.h"
 #include "core/startup.h"
+#include "bench/bench_docs.h"
 #include "network/device.h"
 #include "network/model.h"
 #include "network/checkpoint.h"
@@ -164,7 +165,8 @@ int RunScene(const BenchOptions& options) {
   torch::manual_seed(0);
   MVS2Net net(network);
   net->eval();
-  const std::string checkpoint = "/tmp/network_bench_" + std::to_string(getpid()) + ".ckpt";
+  const mvs2::bench::ScratchDir scratch("network_bench", "");
+  const std::string checkpoint = scratch.path() + "/untrained.ckpt";
   mvs2::network::SaveCheckpoint(checkpoint, net);
   const NetworkInput input = MakeInput(options.width, options.height, options.views, c10::Device(c10::kCPU));
   mvs2::ViewSet views;
@@ -196,7 +198,6 @@ int RunScene(const BenchOptions& options) {
   scene.memory_budget_gb = options.budget_gb;
   scene.verbose = false;
   mvs2::network::SceneInference inference(scene);
-  std::remove(checkpoint.c_str());
   std::vector<double> seconds;
   std::vector<int> all;
   for (int k = 0; k < options.views; ++k) all.push_back(k);
