@@ -19,6 +19,7 @@
 #include "colmap_plugin/dense_io.h"
 #include "colmap_plugin/ply_io.h"
 #include "core/error.h"
+#include "core/file_io.h"
 #include "tests/test_util.h"
 
 namespace mvs2 {
@@ -234,6 +235,28 @@ TEST_F(ImageCodecs, OurFilesDecodeWithOpenCv) {
   EXPECT_EQ(png.channels(), 1);
   EXPECT_NE(ErrorOf([&] { WriteImage(Path("out.gif"), image); }).find("extension '.gif'"), std::string::npos);
   EXPECT_FALSE(std::filesystem::exists(Path("out.gif")));
+}
+
+TEST_F(ImageCodecs, CompletenessFollowsTheContainerStructure) {
+  RgbImage image(40, 30);
+  for (size_t i = 0; i < image.data().size(); ++i) image.data()[i] = static_cast<uint8_t>(i * 37 % 251);
+  WriteRgbImageFile(Path("a.jpg"), image);
+  WriteRgbImageFile(Path("a.png"), image);
+  const std::string jpeg = ReadFile(Path("a.jpg")), png = ReadFile(Path("a.png"));
+  std::string why;
+  EXPECT_TRUE(JpegIsComplete(jpeg, &why)) << why;
+  EXPECT_TRUE(JpegIsComplete(jpeg + "trailing data after EOI", &why)) << why;
+  EXPECT_TRUE(PngIsComplete(png, &why)) << why;
+  // Cut in the middle of the entropy-coded data or of the image data: truncated, with the byte count.
+  EXPECT_FALSE(JpegIsComplete(jpeg.substr(0, jpeg.size() - 20), &why));
+  EXPECT_NE(why.find("truncated: the file ends after " + std::to_string(jpeg.size() - 20) + " bytes"), std::string::npos)
+      << why;
+  EXPECT_FALSE(PngIsComplete(png.substr(0, png.size() - 12), &why));
+  EXPECT_NE(why.find("before the PNG IEND chunk"), std::string::npos) << why;
+  EXPECT_FALSE(JpegIsComplete(png, &why));
+  EXPECT_NE(why.find("not a JPEG file"), std::string::npos) << why;
+  EXPECT_FALSE(PngIsComplete(jpeg, &why));
+  EXPECT_NE(why.find("not a PNG file"), std::string::npos) << why;
 }
 
 TEST_F(ImageCodecs, BadFilesGiveOneLineErrorsNamingTheFile) {

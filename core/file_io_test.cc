@@ -95,5 +95,45 @@ TEST(Files, CreateDirectories) {
   EXPECT_THROW(CreateDirectories(dir / "file/sub"), Error);
 }
 
+TEST(Files, ListFilesRecursiveSkipsHiddenNamesAndSorts) {
+  test::TempDir dir;
+  for (const char* name : {"b.txt", "a/c.txt", "a/.hidden", ".git/config", "a/d/e.txt"}) {
+    CreateDirectories((fs::path(dir.path()) / name).parent_path().string());
+    WriteTextFileAtomic(dir / name, "x");
+  }
+  EXPECT_EQ(ListFilesRecursive(dir.path()), (std::vector<std::string>{"a/c.txt", "a/d/e.txt", "b.txt"}));
+}
+
+TEST(Files, RemoveAllTakesFoldersAndMissingPaths) {
+  test::TempDir dir;
+  CreateDirectories(dir / "a/b");
+  WriteTextFileAtomic(dir / "a/b/f", "x");
+  RemoveAll(dir / "a");
+  EXPECT_FALSE(fs::exists(dir / "a"));
+  RemoveAll(dir / "never_there");
+  EXPECT_GT(FreeSpaceBytes(dir.path()), 0u);
+  EXPECT_THROW(FreeSpaceBytes(dir / "never_there"), Error);
+}
+
+TEST(Files, PathRelativeToARoot) {
+  EXPECT_EQ(PathRelativeTo("/work/main/models/a.pt", "/work/main"), "models/a.pt");
+  EXPECT_EQ(PathRelativeTo("/work/main/../shared/data/x", "/work/main"), "../shared/data/x");
+  EXPECT_EQ(PathRelativeTo("/work/main/models/a.pt", "/work/main/."), "models/a.pt");
+  EXPECT_EQ(PathRelativeTo("/work/main", "/work/main"), ".");
+  EXPECT_EQ(PathRelativeTo("models/a.pt", "/elsewhere"), "models/a.pt");
+  EXPECT_EQ(PathRelativeTo((fs::current_path() / "docs/x.md").string(), "."), "docs/x.md");
+}
+
+TEST(Files, FileLockIsExclusive) {
+  test::TempDir dir;
+  FileLock lock(dir / "lock");
+  ASSERT_TRUE(lock.TryLock());
+  EXPECT_EQ(lock.path(), dir / "lock");
+  // flock locks belong to the open file: a second open, even in this process, does not get it.
+  FileLock other(dir / "lock");
+  EXPECT_FALSE(other.TryLock());
+  EXPECT_THROW(FileLock(dir / "no_folder/lock"), Error);
+}
+
 }  // namespace
 }  // namespace mvs2

@@ -276,6 +276,27 @@ TEST(TrainingReportTest, PlotsAndReportAreWritten) {
   EXPECT_EQ(Smoothed({1, 2, 3, 4, 5}, 3), (std::vector<double>{1.5, 2, 3, 4, 4.5}));
 }
 
+TEST(TrainingReportTest, PathsAreWrittenRelativeToTheWorkingDirectory) {
+  test::TempDir dir;
+  const std::string cwd = fs::current_path().string();
+  TrainingReport report;
+  report.name = "paths";
+  report.checkpoint_path = cwd + "/models/x.pt";
+  report.state_path = "models/x.pt.state";
+  report.command_line = {"mvs2", "train", "--workspace", cwd + "/train_data/a", "--log=" + cwd + "/../logs/t.log",
+                         "--iters", "3"};
+  WorkspaceSummary workspace;
+  workspace.path = cwd + "/train_data/a";
+  report.training_data.push_back(workspace);
+  WriteTrainingReport(dir / "r.md", report);
+  const std::string md = ReadFile(dir / "r.md");
+  EXPECT_EQ(md.find(cwd + "/"), std::string::npos) << md;
+  EXPECT_NE(md.find("| checkpoint | `models/x.pt` |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| resumable state | `models/x.pt.state` |"), std::string::npos) << md;
+  EXPECT_NE(md.find("mvs2 train --workspace train_data/a --log=../logs/t.log --iters 3\n"), std::string::npos) << md;
+  EXPECT_NE(md.find("| `train_data/a` |"), std::string::npos) << md;
+}
+
 }  // namespace
 }  // namespace train
 }  // namespace mvs2
