@@ -1,4 +1,4 @@
-// `mvs2 synth`: render a synthetic scene with exact ground truth (see pipelines/synth_writer.h for the layout).
+// `mvs2 synth`: render a synthetic scene with exact ground truth (see pipelines/synth/writer.h for the layout).
 #include <iostream>
 #include <string>
 
