@@ -282,6 +282,7 @@ struct Candidate {
   int col = 0;
   int first_member = 0;  // range in the row's member list
   int num_members = 0;
+  int required = 0;     // agreeing views it needs, the reference included (RequiredViews)
   Eigen::Vector3f xyz;  // world frame
   Eigen::Vector3f normal;
   Rgb8 rgb;
@@ -331,6 +332,44 @@ int MeanPoint(const LoadedView& ref, int row, const Member* members, int num_mem
   }
   FinishCandidate(ref, xyz, normal, rgb, count, c);
   return count;
+}
+
+// A neighbour's depth more than this many times max_depth_error in front of a point hides the point there: the
+// neighbour cannot see it and does not raise the number of views the point needs (adaptive_min_num_pixels).
+// Depths between the consistency tolerance and this margin in front count as seeing it: noise, not occlusion.
+// On rendered scenes with exact and noisy maps (bench/fusion_bench.cc) 2 kept more surface than 3 or 5 at the
+// same precision; on the real Middlebury rings the choice made no difference.
+constexpr double kOcclusionMarginFactor = 2.0;
+
+// The agreeing views a reference pixel needs, itself included, when `num_seeing` neighbours could see its point:
+// min_num_pixels, or with adaptive_min_num_pixels as many as could see it, but never fewer than two.
+int RequiredViews(const FusionOptions& options, int num_seeing) {
+  if (!options.adaptive_min_num_pixels || options.min_num_pixels <= 2) return options.min_num_pixels;
+  return std::min(options.min_num_pixels, std::max(2, 1 + num_seeing));
+}
+
+// How many neighbours could see the point of reference pixel (row, col): it lands inside the neighbour, in front
+// of its camera, and the neighbour's depth there is missing (a filtered, unreliable depth is no reason to trust
+// the point with fewer views: textureless background is the usual source of floating points), behind the point
+// or within the occlusion margin in front of it.
+int CountSeeingNeighbors(int row, int col, const std::vector<const LoadedView*>& loaded,
+                         const std::vector<PairTransform>& transforms, const FusionOptions& options) {
+  const LoadedView& ref = *loaded[0];
+  const double d = ref.at(row * ref.width + col).depth;
+  const double margin = kOcclusionMarginFactor * options.max_depth_error;
+  constexpr double kRound = 0.5 - kMapPixelOffset;
+  int seeing = 0;
+  for (size_t s = 1; s < loaded.size(); ++s) {
+    const LoadedView& nb = *loaded[s];
+    const PairTransform& T = transforms[s];
+    const Eigen::Vector3d p = d * (T.H * Eigen::Vector3d(col + kMapPixelOffset, row + kMapPixelOffset, 1.0)) + T.e;
+    if (p.z() <= 0) continue;
+    const double uf = p.x() / p.z() + kRound, vf = p.y() / p.z() + kRound;
+    if (!(uf >= 0 && vf >= 0 && uf < nb.width && vf < nb.height)) continue;
+    const double dj = nb.at(static_cast<int>(vf) * nb.width + static_cast<int>(uf)).depth;
+    if (!(dj > 0) || p.z() - dj <= margin * dj) ++seeing;
+  }
+  return seeing;
 }
 
 // Per-thread scratch of CheckRow: the row's pixels still to fuse and what their neighbours agreed on so far.
@@ -434,9 +473,18 @@ void CheckRow(int row, const std::vector<const LoadedView*>& loaded, const std::
 
   for (size_t a = 0; a < n; ++a) {
     const int count = 1 + w.num_members[a];
-    if (count < options.min_num_pixels) continue;
+    int required = options.min_num_pixels;
+    if (count < required) {
+      // Too few for min_num_pixels: enough for the views that could see the point? Counted from the depths
+      // alone (not the consumed masks, which the commit is writing meanwhile), so the result stays independent
+      // of timing; only these pixels pay for it.
+      if (!options.adaptive_min_num_pixels || count < 2) continue;
+      required = RequiredViews(options, CountSeeingNeighbors(row, w.cols[a], loaded, transforms, options));
+      if (count < required) continue;
+    }
     Candidate candidate;
     candidate.col = w.cols[a];
+    candidate.required = required;
     candidate.first_member = static_cast<int>(out->members.size());
     candidate.num_members = w.num_members[a];
     out->members.insert(out->members.end(), w.members.begin() + a * num_slots,
@@ -477,7 +525,7 @@ void CommitBlock(size_t view_index, int row0, std::vector<RowCandidates>& rows, 
       }
       if (!all_free) {
         count = MeanPoint(ref, row, members, candidate.num_members, &consumed, &candidate);
-        if (count < options.min_num_pixels) continue;
+        if (count < candidate.required) continue;
       }
       point_views->clear();
       point_views->push_back(static_cast<uint32_t>(view_index));
@@ -542,7 +590,7 @@ PointCloud FuseDepthMaps(const ViewSet& views, const MapLoader& loader, const Fu
   // written cost nothing, while growing by copying touches every page twice; the cap keeps the reservation
   // modest for very large scenes, which then grow as usual.
   constexpr size_t kMaxReservedPoints = size_t{1} << 24;
-  cloud.Reserve(std::min(total_pixels / options.min_num_pixels, kMaxReservedPoints),
+  cloud.Reserve(std::min(total_pixels / RequiredViews(options, 0), kMaxReservedPoints),
                 std::min(total_pixels, 4 * kMaxReservedPoints));
   AdviseHugePages(cloud.xyz);
   AdviseHugePages(cloud.normal);

@@ -25,6 +25,13 @@ struct FusionOptions {
   // name counts the pixels of a cluster (default 5); gipuma's DTU setting of three agreeing views suits the
   // small neighbourhoods of MVS networks, hence the lower default.
   int min_num_pixels = 3;
+  // Where fewer views could see a point than min_num_pixels asks for, ask only for those (and never fewer than
+  // two). A neighbour could see a point unless the point falls outside it, a surface clearly in front of the
+  // point (more than 2 x max_depth_error) hides it there, or its pixel there is already in a point. A missing
+  // depth counts as seeing (a filtered, unreliable depth is no reason to trust a point more), and so does a
+  // surface behind the point, so floating outliers still need min_num_pixels. Surfaces that only two views
+  // see, at the edges of sparse captures or behind occluders, are kept instead of lost.
+  bool adaptive_min_num_pixels = true;
   // Largest distance, in pixels of the reference view, between a pixel and the reprojection of the neighbour's
   // point (COLMAP's default).
   double max_reproj_error = 2.0;

@@ -155,7 +155,7 @@ TEST(Fusion, PointsCarryColourNormalAndVisibility) {
     colour_error += (p.rgb.cast<float>() - Texture(X)).cwiseAbs().maxCoeff();
     const double angle = std::acos(std::clamp(p.normal.cast<double>().dot(SurfaceNormal(X)), -1.0, 1.0));
     EXPECT_LT(angle, 5 * M_PI / 180) << X.transpose();
-    ASSERT_GE(p.visibility.size(), 3u);
+    ASSERT_GE(p.visibility.size(), 2u);  // 3 (min_num_pixels), or 2 where only two views could see it
     EXPECT_TRUE(std::is_sorted(p.visibility.begin(), p.visibility.end()));
     for (uint32_t v : p.visibility) {
       ASSERT_LT(v, scene.views.size());
@@ -187,15 +187,71 @@ TEST(Fusion, RandomOutliersAreRejected) {
       if (d > 0 && unit(test::Rng()) < 0.1) d = static_cast<float>(1 + 9 * unit(test::Rng()));
     }
   }
-  const auto clean_points = FuseDepthMaps(clean.views, LoaderFor(clean), FusionOptions()).ToPoints();
-  const auto noisy_points = FuseDepthMaps(noisy.views, LoaderFor(noisy), FusionOptions()).ToPoints();
-  const auto clean_accuracy = AccuracyInFootprints(clean_points);
-  const auto noisy_accuracy = AccuracyInFootprints(noisy_points);
-  EXPECT_LT(noisy_accuracy.first, clean_accuracy.first + 0.01);
-  size_t off_surface = 0;
-  for (const FusedPoint& p : noisy_points) off_surface += SurfaceDistance(p.xyz.cast<double>()) > 0.02 ? 1 : 0;
-  EXPECT_LT(off_surface, noisy_points.size() / 1000 + 1) << off_surface << " of " << noisy_points.size();
-  EXPECT_GT(noisy_points.size(), clean_points.size() * 0.7);
+  for (const bool adaptive : {false, true}) {
+    FusionOptions options;
+    options.adaptive_min_num_pixels = adaptive;
+    const auto clean_points = FuseDepthMaps(clean.views, LoaderFor(clean), options).ToPoints();
+    const auto noisy_points = FuseDepthMaps(noisy.views, LoaderFor(noisy), options).ToPoints();
+    const auto clean_accuracy = AccuracyInFootprints(clean_points);
+    const auto noisy_accuracy = AccuracyInFootprints(noisy_points);
+    size_t off_surface = 0;
+    for (const FusedPoint& p : noisy_points) off_surface += SurfaceDistance(p.xyz.cast<double>()) > 0.02 ? 1 : 0;
+    // The adaptive count lets a point that two views agree on through where the others see a surface clearly in
+    // front of it; an outlier behind the surface looks the same, so a few more of these random ones survive
+    // (about 0.1% of the points here, against none).
+    EXPECT_LT(noisy_accuracy.first, clean_accuracy.first + (adaptive ? 0.05 : 0.01)) << "adaptive " << adaptive;
+    EXPECT_LT(off_surface, noisy_points.size() / (adaptive ? 300 : 1000) + 1)
+        << off_surface << " of " << noisy_points.size() << ", adaptive " << adaptive;
+    EXPECT_GT(noisy_points.size(), clean_points.size() * 0.7);
+  }
+}
+
+// The views of the ring in which X is inside the image and not hidden by a nearer surface.
+int ViewsThatSee(const Scene& scene, const Eigen::Vector3d& X) {
+  int seeing = 0;
+  for (const View& view : scene.views) {
+    const Eigen::Vector3d C = view.pose.center();
+    const Eigen::Vector3d x = view.pose.apply(X);
+    if (x.z() <= 0) continue;
+    const Eigen::Vector2d uv = view.camera.project(x);
+    if (uv.x() < 0 || uv.y() < 0 || uv.x() >= kWidth || uv.y() >= kHeight) continue;
+    if (std::abs(Intersect(C, (X - C).normalized()) - (X - C).norm()) < 0.02) ++seeing;
+  }
+  return seeing;
+}
+
+TEST(Fusion, SurfacesThatOnlyTwoViewsSeeNeedOnlyThoseTwo) {
+  // Behind the sphere, parts of the ground are hidden from all views of the ring but two.
+  const Scene scene = MakeScene(8);
+  FusionOptions fixed;
+  fixed.adaptive_min_num_pixels = false;
+  const std::vector<FusedPoint> strict = FuseDepthMaps(scene.views, LoaderFor(scene), fixed).ToPoints();
+  const std::vector<FusedPoint> points = FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions()).ToPoints();
+  size_t two_view = 0, seen_by_more = 0;
+  for (const FusedPoint& p : points) {
+    EXPECT_LT(SurfaceDistance(p.xyz.cast<double>()), 0.02) << p.xyz.transpose();
+    if (p.visibility.size() != 2) continue;
+    ++two_view;
+    if (ViewsThatSee(scene, p.xyz.cast<double>()) > 2) ++seen_by_more;
+  }
+  EXPECT_GT(points.size(), strict.size() + 100) << strict.size();
+  EXPECT_GT(two_view, 100u);
+  // Most of them are where no third view sees the surface; the others (15% here) lie by a silhouette, where a
+  // third view's pixel holds the nearer surface at this coarse resolution (96 x 72).
+  EXPECT_LT(seen_by_more, two_view / 4) << seen_by_more << " of " << two_view;
+}
+
+TEST(Fusion, MissingDepthInTheOtherViewsDoesNotLowerTheBar) {
+  // Only views 0 and 1 keep their depth: where the others have none (a filter removed it), a point two views
+  // agree on still needs min_num_pixels, as floating points on textureless background would otherwise pass.
+  Scene scene = MakeScene(8);
+  for (size_t v = 2; v < scene.maps.size(); ++v) std::fill(scene.maps[v].depth.data().begin(), scene.maps[v].depth.data().end(), 0.0f);
+  FusionOptions two;
+  two.min_num_pixels = 2;
+  const size_t agreed_by_two = FuseDepthMaps(scene.views, LoaderFor(scene), two).size();
+  const size_t kept = FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions()).size();
+  ASSERT_GT(agreed_by_two, 1000u);
+  EXPECT_LT(kept, agreed_by_two / 20) << kept << " of " << agreed_by_two;
 }
 
 TEST(Fusion, WrongRegionSeenByOneViewDoesNotAppear) {

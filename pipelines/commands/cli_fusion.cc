@@ -31,6 +31,8 @@ int RunStereoFusionCommand(int argc, char** argv) {
     ("StereoFusion.num_threads", po::value(&f.num_threads)->default_value(f.num_threads), "-1 = all cores")
     ("StereoFusion.min_num_pixels", po::value(&f.min_num_pixels)->default_value(f.min_num_pixels),
      "views that must agree, the reference included")
+    ("StereoFusion.adaptive_min_num_pixels", po::value(&f.adaptive_min_num_pixels)->default_value(f.adaptive_min_num_pixels),
+     "where fewer views can see a point, as many as can (at least 2) must agree (1/0)")
     ("StereoFusion.max_reproj_error", po::value(&f.max_reproj_error)->default_value(f.max_reproj_error), "pixels")
     ("StereoFusion.max_depth_error", po::value(&f.max_depth_error)->default_value(f.max_depth_error), "relative")
     ("StereoFusion.max_normal_error", po::value(&f.max_normal_error)->default_value(f.max_normal_error), "degrees")

@@ -227,6 +227,7 @@ PipelineSummary Pipeline::Run() {
                     }});
   stages.push_back({"fusion", "fusion into fused.ply",
                     {{"min_num_pixels", std::to_string(p.fusion.min_num_pixels)},
+                     {"adaptive_min_num_pixels", std::to_string(p.fusion.adaptive_min_num_pixels)},
                      {"max_reproj_error", FormatExact(p.fusion.max_reproj_error)},
                      {"max_depth_error", FormatExact(p.fusion.max_depth_error)},
                      {"max_normal_error", FormatExact(p.fusion.max_normal_error)},
