@@ -26,6 +26,9 @@ void FusionOptions::Check() const {
   MVS2_CHECK(max_normal_error > 0 && max_normal_error <= 180,
              "fusion option max_normal_error must be in (0, 180] degrees, got " << max_normal_error);
   MVS2_CHECK(min_confidence >= 0, "fusion option min_confidence must not be negative, got " << min_confidence);
+  MVS2_CHECK(skip_clipped_margin >= 0 && skip_clipped_margin < 128,
+             "fusion option skip_clipped_margin must be in [0, 128) grey levels, got " << skip_clipped_margin);
+  MVS2_CHECK(skip_flat_std >= 0, "fusion option skip_flat_std must not be negative, got " << skip_flat_std);
   MVS2_CHECK_GE(cache_size, 0, "fusion option cache_size");
   MVS2_CHECK_GE(rows_per_block, 1, "fusion option rows_per_block");
 }
@@ -109,6 +112,44 @@ const uint8_t* SampleAtMapPixel(const Image8<C>& image, int row, int col, int ma
   return image.pixel(r, c);
 }
 
+// Which map pixels lie where the image is flat and clipped (FusionOptions::skip_clipped_margin, skip_flat_std):
+// grey values sampled at the map's pixels, 5 x 5 box mean and variance from integral images.
+std::vector<uint8_t> FlatClippedPixels(const RgbImage& image, int width, int height, const FusionOptions& options) {
+  const size_t n = static_cast<size_t>(width) * height;
+  std::vector<uint8_t> flat(n, 0);
+  if (image.empty() || !(options.skip_clipped_margin > 0) || !(options.skip_flat_std > 0)) return flat;
+  const int stride = width + 1;
+  std::vector<double> sum(static_cast<size_t>(stride) * (height + 1), 0.0), sum2(sum.size(), 0.0);
+  for (int r = 0; r < height; ++r) {
+    double row_sum = 0, row_sum2 = 0;
+    for (int c = 0; c < width; ++c) {
+      const uint8_t* rgb = SampleAtMapPixel(image, r, c, width, height);
+      const double g = (rgb[0] + rgb[1] + rgb[2]) / 3.0;
+      row_sum += g;
+      row_sum2 += g * g;
+      sum[(r + 1) * stride + c + 1] = sum[r * stride + c + 1] + row_sum;
+      sum2[(r + 1) * stride + c + 1] = sum2[r * stride + c + 1] + row_sum2;
+    }
+  }
+  constexpr int kRadius = 2;
+  const double lo = options.skip_clipped_margin, hi = 255.0 - options.skip_clipped_margin;
+  const double max_var = options.skip_flat_std * options.skip_flat_std;
+  for (int r = 0; r < height; ++r) {
+    const int r0 = std::max(0, r - kRadius), r1 = std::min(height, r + kRadius + 1);
+    for (int c = 0; c < width; ++c) {
+      const int c0 = std::max(0, c - kRadius), c1 = std::min(width, c + kRadius + 1);
+      auto box = [&](const std::vector<double>& s) {
+        return s[r1 * stride + c1] - s[r0 * stride + c1] - s[r1 * stride + c0] + s[r0 * stride + c0];
+      };
+      const double count = static_cast<double>((r1 - r0) * (c1 - c0));
+      const double mean = box(sum) / count;
+      if (mean > lo && mean < hi) continue;
+      if (box(sum2) / count - mean * mean <= max_var) flat[static_cast<size_t>(r) * width + c] = 1;
+    }
+  }
+  return flat;
+}
+
 // Checks a loader's maps and packs what the fusion needs from them; the loader's maps are freed on return.
 std::unique_ptr<LoadedView> Prepare(const View& view, ViewMaps maps, const FusionOptions& options) {
   auto loaded = std::make_unique<LoadedView>();
@@ -132,6 +173,7 @@ std::unique_ptr<LoadedView> Prepare(const View& view, ViewMaps maps, const Fusio
   const float* normals = m.normals.empty() ? nullptr : m.normals.data().data();
   const bool same_size_mask = !m.mask.empty() && m.mask.width() == width && m.mask.height() == height;
   const bool same_size_image = !m.image.empty() && m.image.width() == width && m.image.height() == height;
+  const std::vector<uint8_t> flat_clipped = FlatClippedPixels(m.image, width, height, options);
   for (int r = 0; r < height; ++r) {
     for (int c = 0; c < width; ++c) {
       const size_t i = static_cast<size_t>(r) * width + c;
@@ -143,6 +185,7 @@ std::unique_ptr<LoadedView> Prepare(const View& view, ViewMaps maps, const Fusio
         if (allowed == 0) d = 0;
       }
       if (d > 0 && options.min_confidence > 0 && m.confidence.data()[i] < options.min_confidence) d = 0;
+      if (flat_clipped[i]) d = 0;
       p.depth = d;
       if (normals != nullptr) {
         // Unit normals once here, so the checks compare them with a dot product.

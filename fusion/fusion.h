@@ -41,6 +41,12 @@ struct FusionOptions {
   // Largest angle in degrees between the normals of two agreeing pixels (COLMAP's default). Applied only
   // where both views have a normal.
   double max_normal_error = 10.0;
+  // Pixels where the image is flat and clipped are not fused: the 5 x 5 neighbourhood of grey values has a mean
+  // within skip_clipped_margin of black or of white and a standard deviation of at most skip_flat_std grey
+  // levels. Such pixels (black or white backdrops, sky, burnt-out highlights, deep shadow) carry no photometric
+  // information, so their depth is a guess that becomes floating points. 0 for either disables; needs images.
+  double skip_clipped_margin = 24.0;
+  double skip_flat_std = 3.0;
   // Pixels whose confidence map value is below this are not fused (0 disables; needs confidence maps).
   float min_confidence = 0.0f;
   // Points outside this box are dropped (an empty box, the default, keeps everything).

@@ -278,6 +278,43 @@ TEST(Fusion, WrongRegionSeenByOneViewDoesNotAppear) {
   }
 }
 
+TEST(Fusion, FlatClippedImageRegionsAreNotFused) {
+  // In every view, the ground at x > 1 is painted flat near-black (a backdrop without texture: its depth would
+  // be a guess), the ground at x < -1 dark but textured (a shadow with detail, kept).
+  Scene scene = MakeScene(8);
+  for (size_t v = 0; v < scene.views.size(); ++v) {
+    const View& view = scene.views[v];
+    ViewMaps& maps = scene.maps[v];
+    for (int r = 0; r < kHeight; ++r)
+      for (int c = 0; c < kWidth; ++c) {
+        if (!maps.depth.IsValid(r, c)) continue;
+        const Eigen::Vector3d X =
+            view.pose.inverse().apply(view.camera.unproject(MapPixelToImagePoint(r, c), maps.depth.at(r, c)));
+        if (std::abs(X.z() - kGround) > 1e-6) continue;
+        const uint8_t value = X.x() > 1 ? 3 : X.x() < -1 ? static_cast<uint8_t>(((r / 2 + c / 2) % 2) ? 20 : 4) : 0;
+        if (value == 0) continue;
+        for (int ch = 0; ch < 3; ++ch) maps.image.at(r, c, ch) = value;
+      }
+  }
+  // Away from the borders of the painted regions, where a pixel's 5 x 5 window (up to a few footprints on the
+  // ground at these grazing angles) reaches the texture next to them.
+  auto count = [](const std::vector<FusedPoint>& points, bool flat_side) {
+    size_t n = 0;
+    for (const FusedPoint& p : points) {
+      const bool ground = std::abs(p.xyz.z() - kGround) < 0.02;
+      n += ground && (flat_side ? p.xyz.x() > 1.5 : p.xyz.x() < -1.5) ? 1 : 0;
+    }
+    return n;
+  };
+  const std::vector<FusedPoint> points = FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions()).ToPoints();
+  FusionOptions off;
+  off.skip_clipped_margin = 0;
+  const std::vector<FusedPoint> unfiltered = FuseDepthMaps(scene.views, LoaderFor(scene), off).ToPoints();
+  ASSERT_GT(count(unfiltered, true), 100u);
+  EXPECT_EQ(count(points, true), 0u);
+  EXPECT_GT(count(points, false), count(unfiltered, false) * 9 / 10);
+}
+
 TEST(Fusion, DeterministicAcrossThreadCountsAndCacheSizes) {
   const Scene scene = MakeScene(6);
   FusionOptions one;

@@ -38,6 +38,10 @@ int RunStereoFusionCommand(int argc, char** argv) {
     ("StereoFusion.max_normal_error", po::value(&f.max_normal_error)->default_value(f.max_normal_error), "degrees")
     ("StereoFusion.check_num_images", po::value(&options.check_num_images)->default_value(options.check_num_images),
      "neighbours checked per image (those sharing the most sparse points)")
+    ("StereoFusion.skip_clipped_margin", po::value(&f.skip_clipped_margin)->default_value(f.skip_clipped_margin),
+     "skip pixels whose 5x5 image patch is within this many grey levels of black or white ... (0 = off)")
+    ("StereoFusion.skip_flat_std", po::value(&f.skip_flat_std)->default_value(f.skip_flat_std),
+     "... and flat: standard deviation at most this many grey levels (0 = off)")
     ("StereoFusion.min_confidence", po::value(&f.min_confidence)->default_value(f.min_confidence),
      "skip pixels below this network confidence (stereo/confidence_maps); 0 = off")
     ("StereoFusion.use_occlusion_maps", po::value(&options.use_occlusion_maps)->default_value(true),

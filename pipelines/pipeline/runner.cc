@@ -228,6 +228,8 @@ PipelineSummary Pipeline::Run() {
   stages.push_back({"fusion", "fusion into fused.ply",
                     {{"min_num_pixels", std::to_string(p.fusion.min_num_pixels)},
                      {"adaptive_min_num_pixels", std::to_string(p.fusion.adaptive_min_num_pixels)},
+                     {"skip_clipped_margin", FormatExact(p.fusion.skip_clipped_margin)},
+                     {"skip_flat_std", FormatExact(p.fusion.skip_flat_std)},
                      {"max_reproj_error", FormatExact(p.fusion.max_reproj_error)},
                      {"max_depth_error", FormatExact(p.fusion.max_depth_error)},
                      {"max_normal_error", FormatExact(p.fusion.max_normal_error)},

@@ -200,6 +200,16 @@ TEST_F(StereoFusionTest, CommandLineAndColmapAcceptTheWorkspace) {
                                            " --output_path " + ws + "/colmap.ply");
   ASSERT_EQ(colmap_run.exit_code, 0) << colmap_run.output;
   EXPECT_FALSE(colmap::ReadFusedPly(ws + "/colmap.ply").empty());
+  // The switches of the adaptive view count and of the flat-clipped filter are accepted; a bad value is named.
+  const auto off = test::RunCommand(mvs2 + " stereo_fusion --workspace_path " + ws + " --output_path " + ws +
+                                    "/off.ply --StereoFusion.adaptive_min_num_pixels 0 --StereoFusion.skip_clipped_margin 0"
+                                    " --StereoFusion.skip_flat_std 0");
+  ASSERT_EQ(off.exit_code, 0) << off.output;
+  EXPECT_FALSE(colmap::ReadFusedPly(ws + "/off.ply").empty());
+  const auto bad_margin = test::RunCommand(mvs2 + " stereo_fusion --workspace_path " + ws +
+                                           " --StereoFusion.skip_clipped_margin 200");
+  EXPECT_NE(bad_margin.exit_code, 0);
+  EXPECT_NE(bad_margin.output.find("skip_clipped_margin must be in [0, 128)"), std::string::npos) << bad_margin.output;
   // Bad input: one line naming the problem, non-zero exit.
   const auto missing = test::RunCommand(mvs2 + " stereo_fusion --workspace_path " + ws + "/nope");
   EXPECT_NE(missing.exit_code, 0);
