@@ -82,11 +82,14 @@ MapT ReadMap(const std::string& path, const char* kind) {
   const size_t header = ParseMapHeader(path, head, &width, &height, &channels);
   MVS2_CHECK(channels == MapT::kChannels, path << ": a " << kind << " map has " << MapT::kChannels
                                                << " channel(s), the header says " << channels);
-  MapT map(width, height);
-  const size_t expected = header + map.data().size() * sizeof(float);
+  // The size against the file before anything is allocated: a header alone must not make us allocate what the
+  // file does not hold (a 30-byte file claiming 65536 x 65536 asked for 16 GB). ParseMapHeader bounds the
+  // dimensions by 2^20, so the product fits in 64 bits.
+  const uint64_t expected = header + static_cast<uint64_t>(width) * height * channels * sizeof(float);
   MVS2_CHECK(file_size == expected, path << ": header says " << width << "x" << height << "x" << channels
                                          << ", which needs " << expected << " bytes, but the file has " << file_size
                                          << (file_size < expected ? " (truncated)" : ""));
+  MapT map(width, height);
   in.clear();
   in.seekg(static_cast<std::streamoff>(header));
   in.read(reinterpret_cast<char*>(map.data().data()), static_cast<std::streamsize>(map.data().size() * sizeof(float)));
@@ -370,7 +373,8 @@ std::vector<FusedPoint> ReadFusedPly(const std::string& path) {
     MVS2_CHECK(xyz[k] != nullptr, path << ": PLY vertex has no property " << xyz_names[k]);
   }
   const size_t body = data.size() - pos;
-  MVS2_CHECK(stride > 0 && body == num_vertices * stride,
+  // num_vertices <= body / stride first: the product alone can wrap around to the body's size.
+  MVS2_CHECK(stride > 0 && num_vertices <= body / stride && body == num_vertices * stride,
              path << ": header announces " << num_vertices << " vertices of " << stride << " bytes, which needs "
                   << num_vertices * stride << " bytes after the header, but the file has " << body
                   << (body < num_vertices * stride ? " (truncated)" : ""));

@@ -1,5 +1,7 @@
 #include "colmap_plugin/dense_io.h"
 
+#include <sys/resource.h>
+
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -69,6 +71,19 @@ TEST(DenseIoTest, BadMapFilesNameTheProblem) {
   EXPECT_THAT([&] { ReadDepthMap(dir / "long.bin"); }, ThrowsMessage<Error>(HasSubstr("but the file has 58")));
   EXPECT_THAT([&] { ReadNormalMap(dir / "d.bin"); },
               ThrowsMessage<Error>(AllOf(HasSubstr("d.bin"), HasSubstr("header says 1"))));
+  // A header that claims more than the file holds is refused before anything is allocated (issue 17): a 30-byte
+  // file claiming 1048576 x 1048576 ended in std::bad_alloc naming no file, one claiming 65536 x 65536 made the
+  // reader allocate and zero 16 GB.
+  WriteBytes(dir / "huge.bin", std::string("1048576&1048576&1&") + std::string(12, '\0'));
+  EXPECT_THAT([&] { ReadDepthMap(dir / "huge.bin"); },
+              ThrowsMessage<Error>(AllOf(HasSubstr("huge.bin"), HasSubstr("truncated"), HasSubstr("1048576x1048576x1"))));
+  WriteBytes(dir / "big.bin", std::string("65536&65536&1&") + std::string(16, '\0'));
+  rusage before{}, after{};
+  getrusage(RUSAGE_SELF, &before);
+  EXPECT_THAT([&] { ReadDepthMap(dir / "big.bin"); },
+              ThrowsMessage<Error>(AllOf(HasSubstr("big.bin"), HasSubstr("needs 17179869198 bytes"))));
+  getrusage(RUSAGE_SELF, &after);
+  EXPECT_LT(after.ru_maxrss - before.ru_maxrss, 64 * 1024) << "KB of peak memory for a 30-byte map";
   WriteBytes(dir / "h.bin", "4&x&1&" + bytes.substr(6));
   EXPECT_THAT([&] { ReadDepthMap(dir / "h.bin"); }, ThrowsMessage<Error>(HasSubstr("height field")));
   std::string nan_bytes = bytes;
@@ -161,6 +176,14 @@ TEST(DenseIoTest, FusedPlyRoundTripAndHeader) {
   EXPECT_TRUE(ReadFusedPly(path)[3].visibility.empty());
   WriteBytes(path, bytes.substr(0, bytes.size() - 5));
   EXPECT_THAT([&] { ReadFusedPly(path); }, ThrowsMessage<Error>(AllOf(HasSubstr("fused.ply"), HasSubstr("truncated"))));
+  // A vertex count whose product with the record size wraps around to the body's size (2^61 + 1 records of 24
+  // bytes "need" 24 bytes modulo 2^64) is refused before the points are allocated (issue 17).
+  const float one[6] = {1, 2, 3, 0, 0, 1};
+  WriteBytes(path, "ply\nformat binary_little_endian 1.0\nelement vertex 2305843009213693953\nproperty float x\n"
+                   "property float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\n"
+                   "end_header\n" + std::string(reinterpret_cast<const char*>(one), sizeof(one)));
+  EXPECT_THAT([&] { ReadFusedPly(path); },
+              ThrowsMessage<Error>(AllOf(HasSubstr("fused.ply"), HasSubstr("2305843009213693953 vertices"))));
 }
 
 TEST(DenseIoTest, ImagesListReadWrite) {

@@ -364,6 +364,25 @@ TEST_F(PlyPoints, ReadsAsciiAndBinaryWithExtraPropertiesAndFaces) {
   EXPECT_EQ(points[2], Eigen::Vector3f(2, 4, -6));
 }
 
+TEST_F(PlyPoints, ElementsWithoutPropertiesAreNotLoopedOver) {
+  // Issue 17: an element of count 2^64 - 1 and no properties before the vertices made the reader loop for ever.
+  for (const char* format : {"ascii", "binary_little_endian"}) {
+    std::string bytes = std::string("ply\nformat ") + format +
+                        " 1.0\nelement nothing 18446744073709551615\nelement vertex 1\nproperty float x\n"
+                        "property float y\nproperty float z\nend_header\n";
+    if (std::string(format) == "ascii") {
+      bytes += "1 2 3\n";
+    } else {
+      const float xyz[3] = {1, 2, 3};
+      bytes.append(reinterpret_cast<const char*>(xyz), sizeof(xyz));
+    }
+    WriteBytes(Path("nothing.ply"), bytes);
+    const std::vector<Eigen::Vector3f> points = ReadPlyPoints(Path("nothing.ply"));
+    ASSERT_EQ(points.size(), 1u) << format;
+    EXPECT_EQ(points[0], Eigen::Vector3f(1, 2, 3)) << format;
+  }
+}
+
 TEST_F(PlyPoints, BadFilesGiveOneLineErrors) {
   const std::string le = BinaryPly(false);
   const size_t header_end = le.find("end_header\n") + 11;
@@ -388,6 +407,9 @@ TEST_F(PlyPoints, BadFilesGiveOneLineErrors) {
       {"bad_type.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float16 x\nend_header\n", "bad PLY property"},
       {"bad_format.ply", "ply\nformat binary_middle_endian 1.0\nend_header\n", "binary_middle_endian"},
       {"text.ply", "hello\n", "is not a PLY file"},
+      {"huge_count.ply", "ply\nformat ascii 1.0\nelement face 18446744073709551615\nproperty list uchar int vertex_indices\n"
+                         "element vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n",
+       "header announces 18446744073709551615 records of element 'face', more than the file's"},
   };
   for (const Case& c : cases) {
     WriteBytes(Path(c.name), c.bytes);

@@ -150,6 +150,7 @@ std::vector<int> AxisOf(const Element& element) {
 void ReadAsciiBody(const std::string& path, const std::vector<Element>& elements, AsciiCursor* cursor,
                    std::vector<Eigen::Vector3f>* points) {
   for (const Element& element : elements) {
+    if (element.properties.empty()) continue;  // its records hold nothing: never loop on its count (issue 17)
     const bool vertex = element.name == "vertex";
     const std::vector<int> axis = AxisOf(element);
     if (vertex) points->resize(element.count);
@@ -185,6 +186,7 @@ void ReadAsciiBody(const std::string& path, const std::vector<Element>& elements
 void ReadBinaryBody(const std::string& path, const std::vector<Element>& elements, BinaryCursor* cursor,
                     std::vector<Eigen::Vector3f>* points) {
   for (const Element& element : elements) {
+    if (element.properties.empty()) continue;  // its records hold nothing
     const bool vertex = element.name == "vertex";
     bool fixed = true;
     size_t stride = 0;
@@ -311,8 +313,13 @@ std::vector<Eigen::Vector3f> ReadPlyPoints(const std::string& path) {
     for (const Property& property : vertex->properties) found = found || (property.name == axis && !property.is_list);
     MVS2_CHECK(found, path << ": is not a point cloud: it has no vertex property '" << axis << "'");
   }
-  MVS2_CHECK(vertex->count <= data.size(), path << ": header announces " << vertex->count
-                                                << " vertices, more than the file's " << data.size() << " bytes");
+  // Every record of an element with properties takes at least a byte: a count beyond the bytes present is an
+  // error before anything is allocated or looped over.
+  for (const Element& element : elements) {
+    MVS2_CHECK(element.properties.empty() || element.count <= data.size(),
+               path << ": header announces " << element.count << " records of element '" << element.name
+                    << "', more than the file's " << data.size() << " bytes");
+  }
 
   std::vector<Eigen::Vector3f> points;
   if (format == Format::kAscii) {
