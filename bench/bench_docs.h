@@ -2,10 +2,7 @@
 // the scratch folder of a run.
 #pragma once
 
-#include <stdlib.h>
-
 #include <filesystem>
-#include <stdexcept>
 #include <string>
 
 #include "core/file_io.h"
@@ -38,9 +35,7 @@ class ScratchDir {
       CreateDirectories(path_);
       return;
     }
-    std::string pattern = (std::filesystem::temp_directory_path() / ("mvs2-" + name + "-XXXXXX")).string();
-    if (::mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("cannot create a scratch folder " + pattern);
-    path_ = pattern;
+    path_ = CreateTemporaryDirectory(name);
   }
   ~ScratchDir() {
     if (keep_) return;

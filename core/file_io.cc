@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -103,6 +104,13 @@ void CreateDirectories(const std::string& path) {
   std::error_code ec;
   fs::create_directories(path, ec);
   MVS2_CHECK(!ec && fs::is_directory(path), path << ": cannot create folder: " << ec.message());
+}
+
+std::string CreateTemporaryDirectory(const std::string& name) {
+  std::string pattern = (fs::temp_directory_path() / ("mvs2-" + name + "-XXXXXX")).string();
+  MVS2_CHECK(::mkdtemp(pattern.data()) != nullptr,
+             pattern << ": cannot create a temporary folder: " << std::strerror(errno));
+  return pattern;
 }
 
 std::vector<std::string> ListFilesRecursive(const std::string& dir) {

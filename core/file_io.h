@@ -35,6 +35,10 @@ std::string ExecutableDir();
 // The temporary name used for `path`: same folder, ".NAME.tmp-PID-N.EXT".
 std::string TemporaryPathFor(const std::string& path);
 
+// A new, empty folder $TMPDIR/mvs2-NAME-XXXXXX of this process's own (mkdtemp); throws naming it on failure.
+// Removing it is the caller's (tests' TempDir, the benchmarks' ScratchDir).
+std::string CreateTemporaryDirectory(const std::string& name);
+
 // Every regular file under `dir` whose name and folders do not start with '.', relative and '/'-separated,
 // sorted; folder links are followed.
 std::vector<std::string> ListFilesRecursive(const std::string& dir);

@@ -10,6 +10,8 @@
 
 #include <gtest/gtest.h>
 
+#include "core/file_io.h"
+
 namespace fs = std::filesystem;
 
 namespace mvs2 {
@@ -28,9 +30,7 @@ TempDir::TempDir() {
   for (char& c : name) {
     if (c == '/') c = '_';
   }
-  std::string pattern = (fs::temp_directory_path() / ("mvs2-" + name + "-XXXXXX")).string();
-  if (::mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("cannot create a temporary folder " + pattern);
-  path_ = pattern;
+  path_ = CreateTemporaryDirectory(name);
 }
 
 TempDir::~TempDir() {
