@@ -377,6 +377,18 @@ int MeanPoint(const LoadedView& ref, int row, const Member* members, int num_mem
   return count;
 }
 
+// The neighbour's map pixel (row * width + col) nearest to where a point lands, given as the homogeneous
+// neighbour-pixel coordinates p = d * H [u v 1] + e (PairTransform), or -1 when the point is behind the camera or
+// outside the map. The nearest pixel of (u, v) is floor(u + 0.5 - offset): truncation once known >= 0.
+inline int NeighborPixel(const LoadedView& nb, const Eigen::Vector3d& p) {
+  constexpr double kRound = 0.5 - kMapPixelOffset;
+  if (p.z() <= 0) return -1;
+  const double inv_z = 1.0 / p.z();
+  const double uf = p.x() * inv_z + kRound, vf = p.y() * inv_z + kRound;
+  if (!(uf >= 0 && vf >= 0 && uf < nb.width && vf < nb.height)) return -1;
+  return static_cast<int>(vf) * nb.width + static_cast<int>(uf);
+}
+
 // A neighbour's depth more than this many times max_depth_error in front of a point hides the point there: the
 // neighbour cannot see it and does not raise the number of views the point needs (adaptive_min_num_pixels).
 // Depths between the consistency tolerance and this margin in front count as seeing it: noise, not occlusion.
@@ -400,16 +412,14 @@ int CountSeeingNeighbors(int row, int col, const std::vector<const LoadedView*>&
   const LoadedView& ref = *loaded[0];
   const double d = ref.at(row * ref.width + col).depth;
   const double margin = kOcclusionMarginFactor * options.max_depth_error;
-  constexpr double kRound = 0.5 - kMapPixelOffset;
   int seeing = 0;
   for (size_t s = 1; s < loaded.size(); ++s) {
     const LoadedView& nb = *loaded[s];
-    const PairTransform& T = transforms[s];
-    const Eigen::Vector3d p = d * (T.H * Eigen::Vector3d(col + kMapPixelOffset, row + kMapPixelOffset, 1.0)) + T.e;
-    if (p.z() <= 0) continue;
-    const double uf = p.x() / p.z() + kRound, vf = p.y() / p.z() + kRound;
-    if (!(uf >= 0 && vf >= 0 && uf < nb.width && vf < nb.height)) continue;
-    const double dj = nb.at(static_cast<int>(vf) * nb.width + static_cast<int>(uf)).depth;
+    const Eigen::Vector3d p =
+        d * (transforms[s].H * Eigen::Vector3d(col + kMapPixelOffset, row + kMapPixelOffset, 1.0)) + transforms[s].e;
+    const int pixel = NeighborPixel(nb, p);
+    if (pixel < 0) continue;
+    const double dj = nb.at(pixel).depth;
     if (!(dj > 0) || p.z() - dj <= margin * dj) ++seeing;
   }
   return seeing;
@@ -436,8 +446,6 @@ void CheckRow(int row, const std::vector<const LoadedView*>& loaded, const std::
   const LoadedView& ref = *loaded[0];
   const ConsumedMask& ref_consumed = *consumed[0];
   const double ref_v = row + kMapPixelOffset;
-  // The nearest map pixel of a projection (u, v) is floor(u + 0.5 - offset): truncation once known >= 0.
-  constexpr double kRound = 0.5 - kMapPixelOffset;
   const double max_depth_error = options.max_depth_error;
   const size_t num_slots = loaded.size();
 
@@ -468,12 +476,7 @@ void CheckRow(int row, const std::vector<const LoadedView*>& loaded, const std::
       const double d = ref.at(row * ref.width + col).depth;
       const Eigen::Vector3d p = d * (T.H.col(0) * (col + kMapPixelOffset) + row_part) + T.e;
       w.proj_z[a] = p.z();
-      w.proj_pixel[a] = -1;
-      if (p.z() <= 0) continue;
-      const double inv_z = 1.0 / p.z();
-      const double uf = p.x() * inv_z + kRound, vf = p.y() * inv_z + kRound;
-      if (!(uf >= 0 && vf >= 0 && uf < nb.width && vf < nb.height)) continue;
-      w.proj_pixel[a] = static_cast<int>(vf) * nb.width + static_cast<int>(uf);
+      w.proj_pixel[a] = NeighborPixel(nb, p);
     }
     constexpr size_t kPrefetchAhead = 8;
     for (size_t a = 0; a < n; ++a) {
