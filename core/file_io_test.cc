@@ -116,10 +116,10 @@ TEST(Files, RemoveAllTakesFoldersAndMissingPaths) {
 }
 
 TEST(Files, PathRelativeToARoot) {
-  EXPECT_EQ(PathRelativeTo("/work/main/models/a.pt", "/work/main"), "models/a.pt");
-  EXPECT_EQ(PathRelativeTo("/work/main/../shared/data/x", "/work/main"), "../shared/data/x");
-  EXPECT_EQ(PathRelativeTo("/work/main/models/a.pt", "/work/main/."), "models/a.pt");
-  EXPECT_EQ(PathRelativeTo("/work/main", "/work/main"), ".");
+  EXPECT_EQ(PathRelativeTo("/project/root/models/a.pt", "/project/root"), "models/a.pt");
+  EXPECT_EQ(PathRelativeTo("/project/root/../shared/data/x", "/project/root"), "../shared/data/x");
+  EXPECT_EQ(PathRelativeTo("/project/root/models/a.pt", "/project/root/."), "models/a.pt");
+  EXPECT_EQ(PathRelativeTo("/project/root", "/project/root"), ".");
   EXPECT_EQ(PathRelativeTo("models/a.pt", "/elsewhere"), "models/a.pt");
   EXPECT_EQ(PathRelativeTo((fs::current_path() / "docs/x.md").string(), "."), "docs/x.md");
 }
