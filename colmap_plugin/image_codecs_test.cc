@@ -347,6 +347,34 @@ void ExpectTwoPoints(const std::vector<Eigen::Vector3f>& points, const std::stri
   EXPECT_EQ(points[1], Eigen::Vector3f(2.5f, -4.5f, -301)) << what;
 }
 
+TEST_F(PlyPoints, ReadsMeshesWithColoursAndPolygonsSplitIntoFans) {
+  // The files above: a triangle and a quad (two triangles) over two vertices with red = 200.
+  WriteBytes(Path("mesh.ply"), std::string("ply\nformat ascii 1.0\n") + kHeaderProperties +
+                                   "200 1.5 -2.25 -300 123456\n200 2.5 -4.5 -301 7\n3 0 1 0 0.5\n4 0 1 0 1 0.5\n0 1\n");
+  WriteBytes(Path("le.ply"), BinaryPly(false));
+  WriteBytes(Path("be.ply"), BinaryPly(true));
+  for (const char* name : {"mesh.ply", "le.ply", "be.ply"}) {
+    const PlyMesh mesh = ReadPlyMesh(Path(name));
+    ExpectTwoPoints(mesh.vertices, name);
+    ASSERT_EQ(mesh.colors.size(), 2u) << name;
+    EXPECT_EQ(mesh.colors[1][0], 200) << name;
+    EXPECT_EQ(mesh.colors[1][1], 0) << name;  // no green property
+    ASSERT_EQ(mesh.triangles.size(), 3u) << name;
+    EXPECT_EQ(mesh.triangles[0], (std::array<uint32_t, 3>{0, 1, 0})) << name;
+    EXPECT_EQ(mesh.triangles[2], (std::array<uint32_t, 3>{0, 0, 1})) << name;  // the quad's second half
+  }
+  // A face naming a vertex that does not exist is an error that names the file.
+  WriteBytes(Path("bad_face.ply"), "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                                   "property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+                                   "end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n");
+  const std::string error = ErrorOf([&] { ReadPlyMesh(Path("bad_face.ply")); });
+  EXPECT_NE(error.find("bad_face.ply: face 0 names vertex 7, but the file has 3 vertices"), std::string::npos) << error;
+  // Points without faces: no triangles.
+  std::vector<FusedPoint> fused(2);
+  WriteFusedPly(Path("points.ply"), fused);
+  EXPECT_TRUE(ReadPlyMesh(Path("points.ply")).triangles.empty());
+}
+
 TEST_F(PlyPoints, ReadsAsciiAndBinaryWithExtraPropertiesAndFaces) {
   WriteBytes(Path("ascii.ply"), std::string("ply\r\nformat ascii 1.0\n") + kHeaderProperties +
                                     "200 1.5 -2.25 -300 123456\n200 2.5 -4.5 -301 7\n3 0 1 0 0.5\n4 0 1 0 1 0.5\n0 1\n");

@@ -1,5 +1,7 @@
 #include "colmap_plugin/ply_io.h"
 
+#include <algorithm>
+#include <array>
 #include <cerrno>
 #include <cstdint>
 #include <cstdlib>
@@ -135,25 +137,52 @@ class AsciiCursor {
   bool bad_ = false;
 };
 
-// For each property of `element`: 0, 1, 2 for x, y, z, -1 for the others.
-std::vector<int> AxisOf(const Element& element) {
-  std::vector<int> axis(element.properties.size(), -1);
-  for (size_t k = 0; k < axis.size(); ++k) {
+// What the reader keeps of each property of `element`: 0, 1, 2 for x, y, z and 3, 4, 5 for red, green, blue of a
+// vertex; 6 for a face's vertex_indices (or vertex_index) list; -1 for the others.
+std::vector<int> RolesOf(const Element& element) {
+  std::vector<int> roles(element.properties.size(), -1);
+  for (size_t k = 0; k < roles.size(); ++k) {
     const Property& property = element.properties[k];
-    if (property.is_list || property.name.size() != 1) continue;
-    const char c = property.name[0];
-    if (c >= 'x' && c <= 'z') axis[k] = c - 'x';
+    if (element.name == "face") {
+      if (property.is_list && (property.name == "vertex_indices" || property.name == "vertex_index")) roles[k] = 6;
+      continue;
+    }
+    if (element.name != "vertex" || property.is_list) continue;
+    static const char* kNames[] = {"x", "y", "z", "red", "green", "blue"};
+    for (int r = 0; r < 6; ++r) {
+      if (property.name == kNames[r]) roles[k] = r;
+    }
   }
-  return axis;
+  return roles;
 }
 
-void ReadAsciiBody(const std::string& path, const std::vector<Element>& elements, AsciiCursor* cursor,
-                   std::vector<Eigen::Vector3f>* points) {
+// Where the body's values go. `colors` and `triangles` may be null (not wanted).
+struct Sink {
+  std::vector<Eigen::Vector3f>* points = nullptr;
+  std::vector<std::array<uint8_t, 3>>* colors = nullptr;
+  std::vector<std::array<uint32_t, 3>>* triangles = nullptr;
+  bool wants_faces() const { return triangles != nullptr; }
+};
+
+// Appends the fan triangulation of a polygon (its first vertex with each following edge).
+void AddPolygon(const std::vector<double>& polygon, Sink* sink) {
+  for (size_t j = 2; j < polygon.size(); ++j) {
+    sink->triangles->push_back({static_cast<uint32_t>(polygon[0]), static_cast<uint32_t>(polygon[j - 1]),
+                                static_cast<uint32_t>(polygon[j])});
+  }
+}
+
+void ReadAsciiBody(const std::string& path, const std::vector<Element>& elements, AsciiCursor* cursor, Sink* sink) {
+  std::vector<double> polygon;
   for (const Element& element : elements) {
     if (element.properties.empty()) continue;  // its records hold nothing: never loop on its count (issue 17)
     const bool vertex = element.name == "vertex";
-    const std::vector<int> axis = AxisOf(element);
-    if (vertex) points->resize(element.count);
+    const bool face = element.name == "face" && sink->wants_faces();
+    const std::vector<int> roles = RolesOf(element);
+    if (vertex) {
+      sink->points->resize(element.count);
+      if (sink->colors != nullptr) sink->colors->assign(element.count, {0, 0, 0});
+    }
     for (uint64_t i = 0; i < element.count; ++i) {
       auto fail = [&](const Property& property) {
         MVS2_THROW(path << ": " << (cursor->bad() ? "bad value" : "truncated data") << " at element '" << element.name
@@ -169,25 +198,34 @@ void ReadAsciiBody(const std::string& path, const std::vector<Element>& elements
                             << "' has a bad length " << value);
           }
           const uint64_t n = static_cast<uint64_t>(value);
+          const bool keep = face && roles[k] == 6;
+          polygon.clear();
           for (uint64_t j = 0; j < n; ++j) {
             if (!cursor->Read(property.type, &value)) fail(property);
+            if (keep) polygon.push_back(value);
           }
+          if (keep) AddPolygon(polygon, sink);
           continue;
         }
         if (!cursor->Read(property.type, &value)) fail(property);
-        if (!vertex) continue;
-        if (axis[k] >= 0) (*points)[i][axis[k]] = static_cast<float>(value);
+        if (!vertex || roles[k] < 0) continue;
+        if (roles[k] < 3) {
+          (*sink->points)[i][roles[k]] = static_cast<float>(value);
+        } else if (sink->colors != nullptr) {
+          (*sink->colors)[i][roles[k] - 3] = static_cast<uint8_t>(std::clamp(value, 0.0, 255.0));
+        }
       }
     }
   }
 }
 
 // Binary elements without lists have fixed-size records: they are skipped at once (faces of big meshes).
-void ReadBinaryBody(const std::string& path, const std::vector<Element>& elements, BinaryCursor* cursor,
-                    std::vector<Eigen::Vector3f>* points) {
+void ReadBinaryBody(const std::string& path, const std::vector<Element>& elements, BinaryCursor* cursor, Sink* sink) {
+  std::vector<double> polygon;
   for (const Element& element : elements) {
     if (element.properties.empty()) continue;  // its records hold nothing
     const bool vertex = element.name == "vertex";
+    const bool face = element.name == "face" && sink->wants_faces();
     bool fixed = true;
     size_t stride = 0;
     for (const Property& property : element.properties) {
@@ -201,8 +239,11 @@ void ReadBinaryBody(const std::string& path, const std::vector<Element>& element
                       << stride << " bytes)");
       continue;
     }
-    const std::vector<int> axis = AxisOf(element);
-    if (vertex) points->resize(element.count);
+    const std::vector<int> roles = RolesOf(element);
+    if (vertex) {
+      sink->points->resize(element.count);
+      if (sink->colors != nullptr) sink->colors->assign(element.count, {0, 0, 0});
+    }
     for (uint64_t i = 0; i < element.count; ++i) {
       for (size_t k = 0; k < element.properties.size(); ++k) {
         const Property& property = element.properties[k];
@@ -213,21 +254,34 @@ void ReadBinaryBody(const std::string& path, const std::vector<Element>& element
         };
         if (property.is_list) {
           if (!cursor->Read(property.count_type, &value)) fail();
-          if (!(value >= 0 && value < 1e9) || !cursor->Skip(static_cast<size_t>(value) * SizeOf(property.type))) fail();
+          if (!(value >= 0 && value < 1e9)) fail();
+          const size_t n = static_cast<size_t>(value);
+          if (!(face && roles[k] == 6)) {
+            if (!cursor->Skip(n * SizeOf(property.type))) fail();
+            continue;
+          }
+          polygon.clear();
+          for (size_t j = 0; j < n; ++j) {
+            if (!cursor->Read(property.type, &value)) fail();
+            polygon.push_back(value);
+          }
+          AddPolygon(polygon, sink);
           continue;
         }
         if (!cursor->Read(property.type, &value)) fail();
-        if (vertex && axis[k] >= 0) (*points)[i][axis[k]] = static_cast<float>(value);
+        if (!vertex || roles[k] < 0) continue;
+        if (roles[k] < 3) {
+          (*sink->points)[i][roles[k]] = static_cast<float>(value);
+        } else if (sink->colors != nullptr) {
+          (*sink->colors)[i][roles[k] - 3] = static_cast<uint8_t>(std::clamp(value, 0.0, 255.0));
+        }
       }
     }
   }
 }
 
-}  // namespace
-
-
-
-std::vector<Eigen::Vector3f> ReadPlyPoints(const std::string& path) {
+// Reads the file into `sink` (see ReadPlyPoints and ReadPlyMesh for what is checked).
+void ReadPly(const std::string& path, Sink* sink) {
   std::ifstream file(path, std::ios::binary);
   MVS2_CHECK(file.is_open(), path << ": cannot open the PLY file: " << std::strerror(errno));
   std::ostringstream buffer;
@@ -321,15 +375,39 @@ std::vector<Eigen::Vector3f> ReadPlyPoints(const std::string& path) {
                     << "', more than the file's " << data.size() << " bytes");
   }
 
-  std::vector<Eigen::Vector3f> points;
   if (format == Format::kAscii) {
     AsciiCursor cursor(data, pos);
-    ReadAsciiBody(path, elements, &cursor, &points);
+    ReadAsciiBody(path, elements, &cursor, sink);
   } else {
     BinaryCursor cursor(data, pos, format == Format::kBinaryBig);
-    ReadBinaryBody(path, elements, &cursor, &points);
+    ReadBinaryBody(path, elements, &cursor, sink);
   }
+}
+
+}  // namespace
+
+std::vector<Eigen::Vector3f> ReadPlyPoints(const std::string& path) {
+  std::vector<Eigen::Vector3f> points;
+  Sink sink;
+  sink.points = &points;
+  ReadPly(path, &sink);
   return points;
+}
+
+PlyMesh ReadPlyMesh(const std::string& path) {
+  PlyMesh mesh;
+  Sink sink;
+  sink.points = &mesh.vertices;
+  sink.colors = &mesh.colors;
+  sink.triangles = &mesh.triangles;
+  ReadPly(path, &sink);
+  for (size_t t = 0; t < mesh.triangles.size(); ++t) {
+    for (const uint32_t v : mesh.triangles[t]) {
+      MVS2_CHECK(v < mesh.vertices.size(), path << ": face " << t << " names vertex " << v << ", but the file has "
+                                                << mesh.vertices.size() << " vertices");
+    }
+  }
+  return mesh;
 }
 
 }  // namespace colmap

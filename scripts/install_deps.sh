@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Installs the Debian 12 packages MVS2 needs to build, test and run. Idempotent: when everything is present
-# it only checks (no apt-get update, no output). Run as root or with sudo available.
+# Installs the Debian 12 packages MVS2 needs to build, test and run, and the pinned npm package of the report
+# viewer (three.js, into pipelines/pipeline/viewer/node_modules). Idempotent: when everything is present it only
+# checks (no apt-get update, no npm, no output). Run as root or with sudo available.
 #   scripts/install_deps.sh              everything: build, run, tests and benchmarks
 #   scripts/install_deps.sh --no-tests   only what building and running mvs2 / mvs2-pipeline need (the demo)
 set -euo pipefail
@@ -22,6 +23,8 @@ PACKAGES=(
   libtorch-dev
   # evaluation and fusion: k-d trees, outlier removal, voxel grids
   libpcl-dev
+  # the report's 3D viewer: three.js from the npm registry, pinned (pipelines/pipeline/viewer/package-lock.json)
+  nodejs
 )
 TEST_PACKAGES=(
   # tests
@@ -43,15 +46,27 @@ for pkg in "${PACKAGES[@]}"; do
     missing+=("$pkg")
   fi
 done
-[ ${#missing[@]} -eq 0 ] && exit 0
+# npm comes with some builds of nodejs (NodeSource's) and as Debian's own package with Debian's nodejs.
+command -v npm >/dev/null || missing+=(npm)
 
-SUDO=""
-if [ "$(id -u)" -ne 0 ]; then
-  command -v sudo >/dev/null || { echo "install_deps: need root or sudo to install: ${missing[*]}" >&2; exit 1; }
-  SUDO="sudo"
+if [ ${#missing[@]} -gt 0 ]; then
+  SUDO=""
+  if [ "$(id -u)" -ne 0 ]; then
+    command -v sudo >/dev/null || { echo "install_deps: need root or sudo to install: ${missing[*]}" >&2; exit 1; }
+    SUDO="sudo"
+  fi
+  echo "install_deps: installing ${missing[*]}"
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  echo "install_deps: done"
 fi
-echo "install_deps: installing ${missing[*]}"
-export DEBIAN_FRONTEND=noninteractive
-$SUDO apt-get update -qq
-$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
-echo "install_deps: done"
+
+# three.js for the report viewer, exactly as package-lock.json pins it (the build inlines it into the binary).
+viewer="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)/pipelines/pipeline/viewer"
+pinned="$(sed -n '/"node_modules\/three"/,/}/s/.*"version": "\([^"]*\)".*/\1/p' "$viewer/package-lock.json")"
+installed="$(sed -n 's/^  "version": "\([^"]*\)".*/\1/p' "$viewer/node_modules/three/package.json" 2>/dev/null || true)"
+if [ "$installed" != "$pinned" ]; then
+  echo "install_deps: npm ci in $viewer (three.js $pinned)"
+  (cd "$viewer" && npm ci --no-audit --no-fund --loglevel=error >/dev/null)
+fi

@@ -14,4 +14,6 @@ if [ ! -f "$build/CMakeCache.txt" ]; then
   cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release >/dev/null
 fi
 cmake --build "$build" -j "$jobs"
+# The browser test of the report viewer fails here, instead of skipping, when Chromium or Node.js is missing.
+export MVS2_REQUIRE_BROWSER=1
 ctest --test-dir "$build" --output-on-failure -j "$jobs" "$@"

@@ -7,11 +7,13 @@
 #include <limits>
 #include <sstream>
 
+#include <Eigen/Geometry>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "colmap_plugin/dense_io.h"
+#include "colmap_plugin/ply_io.h"
 #include "colmap_plugin/sparse_model.h"
 #include "core/error.h"
 #include "core/file_io.h"
@@ -279,6 +281,10 @@ table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:4px 8px;text-
 th{background:#eee}.num{text-align:right}.missing{color:#a00;font-style:italic}
 .views td{padding:2px}.views img{display:block}.previews figure{display:inline-block;margin:0 1em 1em 0}
 .warn{color:#850}
+.viewer{position:relative;max-width:1100px;background:#202024}.viewer canvas{display:block;outline:none}
+#viewer-status{position:absolute;left:1em;top:1em;color:#eee}#viewer-controls{margin:.5em 0}
+#viewer-controls label{margin-right:1em}.viewer-camera img{margin:.3em .5em .3em 0;vertical-align:top}
+.credits{margin:.5em 0;font-size:.85em}.credits pre{white-space:pre-wrap}
 )";
 
 }  // namespace
@@ -332,7 +338,35 @@ ReportSummary WriteReport(const std::string& html_path, const ReportInput& input
   }
   html << "</table>\n";
 
-  html << "<h2>Fused cloud</h2>\n";
+  if (input.viewer) {
+    ViewerInput viewer;
+    viewer.points = &points;
+    viewer.views = &views;
+    colmap::PlyMesh mesh;
+    const fs::path mesh_path = ws / "meshed-poisson.ply";
+    if (fs::exists(mesh_path)) {
+      mesh = colmap::ReadPlyMesh(mesh_path.string());
+      viewer.mesh = &mesh;
+    }
+    const std::vector<PreviewCamera> start = PreviewCameras(points, views, input.preview_width, input.preview_height);
+    viewer.eye = start.front().pose.center();
+    const Eigen::Vector3d forward = start.front().pose.viewing_direction();
+    viewer.up = -start.front().pose.R().row(1).transpose();
+    // The target: where the cloud's centre is along the preview's line of sight.
+    Eigen::AlignedBox3d box;
+    for (const FusedPoint& p : points) box.extend(p.xyz.cast<double>());
+    for (const View& view : views) {
+      if (points.empty()) box.extend(view.pose.center());
+    }
+    const double along = box.isEmpty() ? 1.0 : std::max(1e-6, (box.center() - viewer.eye).dot(forward));
+    viewer.target = viewer.eye + along * forward;
+    // A little behind the first preview's eye, so a camera standing there shows as a frustum, not as a frame
+    // around the whole canvas.
+    viewer.eye = viewer.target - 1.3 * along * forward;
+    html << ViewerHtml(viewer, input.viewer_options, &summary.viewer);
+  }
+
+  html << "<h2>Fused cloud" << (input.viewer ? ": fixed renderings" : "") << "</h2>\n";
   if (points.empty()) {
     html << "<p class=\"missing\">no fused points" << (fs::exists(fused_path) ? "" : " (fused.ply not written yet)")
          << "</p>\n";

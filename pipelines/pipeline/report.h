@@ -1,7 +1,8 @@
 // OUT/report.html of `mvs2-pipeline`: one self-contained page (every image embedded as a base64 PNG) with the
-// stage times, the registered images, per-view thumbnails of the image and its depth, confidence and occlusion
-// maps (colour-mapped), and two previews of the fused cloud rendered by point splatting with a z-buffer (no
-// display, no GPU).
+// stage times, the registered images, an interactive 3D view of the cloud, mesh and cameras (report_viewer.h),
+// per-view thumbnails of the image and its depth, confidence and occlusion maps (colour-mapped), and two fixed
+// previews of the fused cloud rendered by point splatting with a z-buffer (no display, no GPU), which stay
+// where WebGL is missing.
 //
 // Torch-free and OpenCV-free header: images are core's RgbImage; OpenCV stays in report.cc.
 #pragma once
@@ -17,6 +18,7 @@
 #include "core/point_cloud.h"
 #include "core/pose.h"
 #include "core/view.h"
+#include "pipelines/pipeline/report_viewer.h"
 
 namespace mvs2 {
 namespace report {
@@ -82,6 +84,9 @@ struct ReportInput {
   int thumbnail_width = 192;
   int preview_width = 640;
   int preview_height = 480;
+  // The interactive 3D view (report_viewer.h); false leaves only the fixed renderings.
+  bool viewer = true;
+  ViewerOptions viewer_options;
 };
 
 struct ReportSummary {
@@ -89,6 +94,7 @@ struct ReportSummary {
   int num_depth_maps = 0;      // views with a depth map
   size_t num_points = 0;       // points of fused.ply (0 when absent)
   size_t html_bytes = 0;
+  ViewerSummary viewer;        // what the interactive view embeds
 };
 
 // Reads WORKSPACE/sparse, images/NAME, stereo/depth_maps/NAME.geometric.bin (photometric when absent),

@@ -2,10 +2,14 @@
 
 #include <filesystem>
 #include <regex>
+#include <sstream>
+
+#include <Eigen/Geometry>
 
 #include <gtest/gtest.h>
 
 #include "colmap_plugin/dense_io.h"
+#include "colmap_plugin/ply_io.h"
 #include "colmap_plugin/sparse_model.h"
 #include "core/file_io.h"
 #include "pipelines/stereo_fusion/stereo_fusion.h"
@@ -119,6 +123,33 @@ class ReportWorkspaceTest : public ::testing::Test {
     fusion.fusion.num_threads = 2;
     RunStereoFusion(fusion);
 
+    // A small mesh beside the cloud, as poisson_mesher leaves meshed-poisson.ply: a 20 x 20 grid of quads over
+    // the cloud's box at its mean height, so the viewer embeds and can show a mesh.
+    {
+      const std::vector<FusedPoint> cloud = colmap::ReadFusedPly(ws + "/fused.ply");
+      Eigen::AlignedBox3f box;
+      for (const FusedPoint& p : cloud) box.extend(p.xyz);
+      std::ostringstream ply;
+      const int n = 20;
+      ply << "ply\nformat ascii 1.0\nelement vertex " << (n + 1) * (n + 1)
+          << "\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\n"
+             "property uchar blue\nelement face "
+          << n * n << "\nproperty list uchar int vertex_indices\nend_header\n";
+      for (int i = 0; i <= n; ++i) {
+        for (int j = 0; j <= n; ++j) {
+          const Eigen::Vector3f p = box.min() + box.sizes().cwiseProduct(Eigen::Vector3f(i / float(n), j / float(n), 0.5f));
+          ply << p.x() << " " << p.y() << " " << p.z() << " 200 " << 10 * i << " " << 10 * j << "\n";
+        }
+      }
+      for (int i = 0; i < n; ++i) {
+        for (int j = 0; j < n; ++j) {
+          const int v = i * (n + 1) + j;
+          ply << "4 " << v << " " << v + 1 << " " << v + n + 2 << " " << v + n + 1 << "\n";
+        }
+      }
+      WriteTextFileAtomic(ws + "/meshed-poisson.ply", ply.str());
+    }
+
     ReportInput input;
     input.workspace_path = ws;
     input.image_path = *dir_ / "scene/images";
@@ -212,6 +243,183 @@ TEST_F(ReportWorkspaceTest, LoadsInHeadlessChromiumWithEveryImageDecoded) {
   EXPECT_EQ(log.find("Uncaught"), std::string::npos) << log;
   EXPECT_EQ(log.find("Failed to load"), std::string::npos) << log;
   EXPECT_EQ(log.find("ERR_"), std::string::npos) << log;
+}
+
+TEST_F(ReportWorkspaceTest, EmbedsTheInteractiveViewWithItsDataAndCredits) {
+  EXPECT_EQ(summary_->viewer.points_total, summary_->num_points);
+  EXPECT_EQ(summary_->viewer.points_shown, summary_->num_points);  // under the cap: all of them
+  EXPECT_EQ(summary_->viewer.triangles_total, 800u);                // 400 quads split in two
+  EXPECT_EQ(summary_->viewer.triangles_shown, 800u);
+  EXPECT_EQ(CountOccurrences(*html_, "id=\"mvs2-viewer-cloud\""), 1);
+  EXPECT_EQ(CountOccurrences(*html_, "id=\"mvs2-viewer-mesh\""), 1);
+  EXPECT_EQ(CountOccurrences(*html_, "<script type=\"importmap\">"), 1);
+  EXPECT_NE(html_->find("three.js 0."), std::string::npos);
+  EXPECT_NE(html_->find("Permission is hereby granted"), std::string::npos);  // the MIT licence text
+  EXPECT_NE(html_->find("id=\"viewer-show-mesh\""), std::string::npos);
+  // The fixed renderings stay, as the fallback.
+  EXPECT_EQ(CountOccurrences(*html_, "class=\"preview preview"), 2);
+}
+
+TEST(ReportViewer, RandomSubsetIsSortedDistinctAndRepeatable) {
+  const std::vector<size_t> a = RandomSubset(1000, 100, 7), b = RandomSubset(1000, 100, 7);
+  const std::vector<size_t> c = RandomSubset(1000, 100, 8);
+  ASSERT_EQ(a.size(), 100u);
+  EXPECT_EQ(a, b);
+  EXPECT_NE(a, c);
+  EXPECT_TRUE(std::is_sorted(a.begin(), a.end()));
+  EXPECT_EQ(std::adjacent_find(a.begin(), a.end()), a.end());
+  EXPECT_LT(a.back(), 1000u);
+  // Spread over the range, not the first 100.
+  EXPECT_GT(a.back(), 500u);
+  EXPECT_EQ(RandomSubset(5, 10, 1), (std::vector<size_t>{0, 1, 2, 3, 4}));
+}
+
+TEST(ReportViewer, CapsThePointsAndSaysSoOnThePage) {
+  std::vector<FusedPoint> points(1000);
+  for (size_t i = 0; i < points.size(); ++i) points[i].xyz = Eigen::Vector3f(i, 0, 1);
+  ViewerInput input;
+  input.points = &points;
+  ViewerOptions options;
+  options.max_points = 300;
+  ViewerSummary summary;
+  const std::string html = ViewerHtml(input, options, &summary);
+  EXPECT_EQ(summary.points_shown, 300u);
+  EXPECT_EQ(summary.points_total, 1000u);
+  EXPECT_EQ(summary.data_bytes, 300u * 13);  // 6 position + 3 colour + 3 normal + 1 view count bytes each
+  EXPECT_NE(html.find("300 of the 1,000 fused points"), std::string::npos) << html.substr(0, 600);
+  EXPECT_NE(html.find("at most 300"), std::string::npos);
+}
+
+TEST(ReportViewer, SimplifiedMeshFitsTheCapAndKeepsItsShape) {
+  // A 200 x 200 grid of the unit square: 80,000 triangles.
+  colmap::PlyMesh mesh;
+  const int n = 200;
+  for (int i = 0; i <= n; ++i)
+    for (int j = 0; j <= n; ++j) mesh.vertices.emplace_back(i / float(n), j / float(n), 0.f);
+  mesh.colors.assign(mesh.vertices.size(), {10, 20, 30});
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < n; ++j) {
+      const uint32_t v = i * (n + 1) + j;
+      mesh.triangles.push_back({v, v + 1, v + n + 2});
+      mesh.triangles.push_back({v, v + n + 2, v + n + 1});
+    }
+  }
+  const colmap::PlyMesh small = SimplifyMesh(mesh, 5000);
+  EXPECT_LE(small.triangles.size(), 5000u);
+  EXPECT_GT(small.triangles.size(), 1000u);  // not collapsed to nothing
+  Eigen::AlignedBox3f box;
+  double area = 0;
+  for (const auto& t : small.triangles) {
+    for (const uint32_t v : t) {
+      ASSERT_LT(v, small.vertices.size());
+      box.extend(small.vertices[v]);
+    }
+    area += 0.5 * (small.vertices[t[1]] - small.vertices[t[0]]).cross(small.vertices[t[2]] - small.vertices[t[0]]).norm();
+  }
+  // Still the unit square: its extent and (nearly) its area, and the colours kept.
+  EXPECT_NEAR(box.sizes().x(), 1.0, 0.05);
+  EXPECT_NEAR(box.sizes().y(), 1.0, 0.05);
+  EXPECT_NEAR(area, 1.0, 0.1);
+  EXPECT_EQ(small.colors[0][2], 30);
+  // A mesh under the cap is left alone.
+  EXPECT_EQ(SimplifyMesh(mesh, 100000).triangles.size(), mesh.triangles.size());
+}
+
+TEST(ReportViewer, JsonStringsCannotEndTheirScriptElement) {
+  EXPECT_EQ(JsonString("a\"b\\c"), "\"a\\\"b\\\\c\"");
+  EXPECT_EQ(JsonString("</script><b>"), "\"\\u003c/script>\\u003cb>\"");
+  EXPECT_EQ(JsonString(std::string("x\ny")), "\"x\\u000ay\"");
+}
+
+// Where a program is on PATH, or "" when it is not.
+std::string FindProgram(const std::vector<std::string>& names) {
+  for (const std::string& name : names) {
+    const test::CommandResult found = test::RunCommand("command -v " + name + " 2>/dev/null");
+    if (found.exit_code == 0 && !found.output.empty()) return name;
+  }
+  return "";
+}
+
+// The fraction of pixels of `a` more than `tolerance` (any channel) from `b`, or from the colour `rgb` when b
+// is null.
+double FractionDifferent(const RgbImage& a, const RgbImage* b, std::array<int, 3> rgb, int tolerance) {
+  size_t different = 0;
+  for (int r = 0; r < a.height(); ++r) {
+    for (int c = 0; c < a.width(); ++c) {
+      bool d = false;
+      for (int k = 0; k < 3; ++k) {
+        const int other = b != nullptr ? b->at(r, c, k) : rgb[k];
+        d = d || std::abs(int(a.at(r, c, k)) - other) > tolerance;
+      }
+      different += d;
+    }
+  }
+  return double(different) / std::max(1, a.width() * a.height());
+}
+
+// The report opened in headless Chromium with software WebGL (SwiftShader), driven over the DevTools protocol
+// by viewer/check_viewer.js: the viewer draws the points, a scripted orbit changes the picture, a click on a
+// camera shows its photo and depth map, the mesh can be shown, no request leaves the page and the console stays
+// free of errors. scripts/test.sh sets MVS2_REQUIRE_BROWSER=1, so a missing browser fails there instead of
+// skipping.
+TEST_F(ReportWorkspaceTest, ViewerRendersOrbitsAndShowsACameraInHeadlessChromium) {
+  const std::string chromium = FindProgram({"chromium", "chromium-browser", "google-chrome"});
+  const std::string node = FindProgram({"node", "nodejs"});
+  if (chromium.empty() || node.empty()) {
+    const std::string why = "needs chromium and node (scripts/install_deps.sh installs them)";
+    const char* require = std::getenv("MVS2_REQUIRE_BROWSER");
+    if (require != nullptr && std::string(require) == "1") FAIL() << why;
+    GTEST_SKIP() << why;
+  }
+  const std::string out = *dir_ / "viewer-check";
+  const test::CommandResult run = test::RunCommand(
+      node + " " + test::SourceDir() + "/pipelines/pipeline/viewer/check_viewer.js --chromium " + chromium +
+      " --page " + (*dir_ / "report.html") + " --out " + out + " --timeout_s 120 2>&1");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const std::string result = ReadFile(out + "/result.json");
+  ASSERT_NE(result.find("\"state\": \"ready\""), std::string::npos) << result;
+
+  // Nothing but the page itself and the data: URLs of its own modules.
+  const size_t begin = result.find("\"requests\": ["), end = result.find(']', begin);
+  ASSERT_NE(begin, std::string::npos) << result;
+  const std::string requests = result.substr(begin, end - begin);
+  const std::regex url("\"([a-z]+):[^\"]*\"");
+  int count = 0;
+  for (auto it = std::sregex_iterator(requests.begin(), requests.end(), url); it != std::sregex_iterator(); ++it) {
+    const std::string scheme = (*it)[1].str();
+    EXPECT_TRUE(scheme == "file" || scheme == "data") << "the page requested " << it->str();
+    if (scheme == "file") {
+      EXPECT_NE(it->str().find("report.html"), std::string::npos) << it->str();
+    }
+    ++count;
+  }
+  EXPECT_GE(count, 1);
+  EXPECT_NE(result.find("\"exceptions\": []"), std::string::npos) << result;
+  EXPECT_EQ(result.find("\"type\": \"error\""), std::string::npos) << result;
+  EXPECT_EQ(result.find("\"type\": \"log.error\""), std::string::npos) << result;
+
+  // The points are drawn, the orbit moved them, and the mesh looks different again.
+  const RgbImage before = colmap::ReadImage(out + "/before.png");
+  const RgbImage after = colmap::ReadImage(out + "/after.png");
+  ASSERT_GT(before.width(), 300);
+  ASSERT_EQ(after.width(), before.width());
+  const std::array<int, 3> background = {0x20, 0x20, 0x24};
+  EXPECT_GT(FractionDifferent(before, nullptr, background, 8), 0.02);
+  EXPECT_GT(FractionDifferent(after, nullptr, background, 8), 0.02);
+  EXPECT_GT(FractionDifferent(after, &before, background, 16), 0.02);
+  ASSERT_NE(result.find("\"mesh_shown\": true"), std::string::npos) << result;
+  const RgbImage mesh = colmap::ReadImage(out + "/mesh.png");
+  EXPECT_GT(FractionDifferent(mesh, nullptr, background, 8), 0.02);
+  EXPECT_GT(FractionDifferent(mesh, &after, background, 16), 0.02);
+
+  // The camera click: the panel names a camera and shows its photo and depth map, decoded.
+  std::smatch click;
+  ASSERT_TRUE(std::regex_search(result, click,
+                                std::regex("\"camera_click\": \\{\\s*\"name\": \"([^\"]+)\",\\s*\"images\": (\\d+),"
+                                           "\\s*\"decoded\": (\\d+)")))
+      << result;
+  EXPECT_EQ(click[2].str(), "2");
+  EXPECT_EQ(click[3].str(), "2");
 }
 
 }  // namespace
