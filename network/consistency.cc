@@ -1,5 +1,7 @@
 #include "network/consistency.h"
 
+#include <cmath>
+
 #include <torch/nn/functional/vision.h>
 
 #include "core/error.h"
@@ -89,6 +91,17 @@ ConsistencyResult CrossViewConsistency(const torch::Tensor& depth, const torch::
       const torch::Tensor pix = (back - own).norm(2, -1) * okf;
       torch::Tensor good = ok & (rel <= options.depth_tau);
       if (options.pixel_tau > 0.0) good = good & (pix <= options.pixel_tau);
+      if (options.min_triangulation_angle_deg > 0.0) {
+        // The point of D_i in i's frame, seen from i's centre (the origin) and from j's (t_ji: x_j = 0 lands
+        // there); the angle between the two rays must reach the minimum.
+        const torch::Tensor own_h = torch::cat({own, torch::ones({1, H, W, 1}, depth.options())}, -1);
+        const torch::Tensor X = torch::matmul(own_h, torch::inverse(K[i]).t()) * d_i.unsqueeze(-1);  // (1, H, W, 3)
+        const torch::Tensor from_j = X - t_ji[0];
+        const torch::Tensor cos_angle =
+            (X * from_j).sum(-1) / (X.norm(2, -1) * from_j.norm(2, -1)).clamp_min(1e-12);
+        const double min_cos = std::cos(options.min_triangulation_angle_deg * M_PI / 180.0);
+        good = good & (cos_angle <= min_cos);
+      }
       reprojected.push_back((z * okf)[0]);
       relative.push_back(rel[0]);
       pixel.push_back(pix[0]);

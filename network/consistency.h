@@ -1,7 +1,7 @@
 // Cross-view depth consistency (paper section 3.2; DESIGN.md "Occlusion"): for views i and j, D_i is warped
 // into j, D_j is read there, and the point of D_j is warped back into i. Where the returned depth D''_{j->i}
-// differs from D_i by more than tau (or lands more than pixel_tau away), the pixel is occluded in j or
-// invalid for the pair. At test time the count of consistent neighbours is the "geometric" filter.
+// differs from D_i by more than tau (or lands more than pixel_tau away, or the two rays meet at less than
+// min_triangulation_angle_deg), the pixel is occluded in j or invalid for the pair. At test time the count of consistent neighbours is the "geometric" filter.
 #pragma once
 
 #include <torch/types.h>

@@ -1,10 +1,13 @@
 #include "network/consistency.h"
 
+#include <algorithm>
+#include <cmath>
 #include <iostream>
 
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include "core/error.h"
 #include "network/tensor_convert.h"
 #include "network/testing_scene.h"
 
@@ -100,6 +103,59 @@ TEST(ConsistencyTest, BilinearModeIsDifferentiable) {
   // On exact depths the returned depth equals D_i where consistent.
   const torch::Tensor diff = (result.reprojected_depth[0][1] - pair.depth[0][0]).abs() * result.consistent[0][1];
   EXPECT_LT(diff.max().item<float>(), 0.01f * 7.0f);
+}
+
+// min_triangulation_angle_deg keeps exactly the consistent pixels whose two rays (from each camera centre to
+// the point of D_i) meet at least at that angle, computed here on the CPU from the cameras.
+TEST(ConsistencyTest, MinTriangulationAngleDropsPixelsSeenAlongAlmostTheSameRay) {
+  const BoxPair pair;
+  const ConsistencyResult plain = CrossViewConsistency(pair.depth, pair.K, pair.T, ConsistencyOptions());
+  const test::SyntheticView& v0 = pair.views[0];
+  const Eigen::Vector3d c1 = pair.views[1].view.pose.center();
+  const Eigen::Vector3d c0 = v0.view.pose.center();
+  const torch::Tensor plain_pair = plain.consistent[0][1].contiguous();
+  auto consistent = plain_pair.accessor<float, 2>();
+  std::vector<double> angles(48 * 64, -1.0);
+  std::vector<double> kept;
+  for (int r = 0; r < 48; ++r) {
+    for (int c = 0; c < 64; ++c) {
+      if (consistent[r][c] == 0.0f) continue;
+      const Eigen::Vector3d X =
+          v0.view.pose.inverse().apply(v0.view.camera.unproject(Eigen::Vector2d(c + 0.5, r + 0.5), v0.depth.at(r, c)));
+      const double angle = std::acos(std::clamp((X - c0).normalized().dot((X - c1).normalized()), -1.0, 1.0)) *
+                           180.0 / M_PI;
+      angles[r * 64 + c] = angle;
+      kept.push_back(angle);
+    }
+  }
+  ASSERT_GT(kept.size(), 500u);
+  std::sort(kept.begin(), kept.end());
+  ConsistencyOptions options;
+  options.min_triangulation_angle_deg = kept[kept.size() / 2];  // about half the consistent pixels stay
+  const ConsistencyResult strict = CrossViewConsistency(pair.depth, pair.K, pair.T, options);
+  const torch::Tensor strict_pair = strict.consistent[0][1].contiguous();
+  auto strict_consistent = strict_pair.accessor<float, 2>();
+  int stayed = 0, disagree = 0;
+  for (int r = 0; r < 48; ++r) {
+    for (int c = 0; c < 64; ++c) {
+      const double angle = angles[r * 64 + c];
+      const bool expected = angle >= 0.0 && angle >= options.min_triangulation_angle_deg;
+      // Pixels within float rounding of the threshold may go either way.
+      if (std::abs(angle - options.min_triangulation_angle_deg) < 1e-3) continue;
+      disagree += (strict_consistent[r][c] != 0.0f) != expected;
+      stayed += strict_consistent[r][c] != 0.0f;
+    }
+  }
+  EXPECT_EQ(disagree, 0);
+  EXPECT_GT(stayed, static_cast<int>(kept.size()) / 3);
+  EXPECT_LT(stayed, static_cast<int>(kept.size()) * 2 / 3);
+  // Beyond every pixel's angle nothing is consistent; 0 is the plain check.
+  options.min_triangulation_angle_deg = kept.back() + 1.0;
+  EXPECT_EQ(CrossViewConsistency(pair.depth, pair.K, pair.T, options).count.sum().item<float>(), 0.0f);
+  options.min_triangulation_angle_deg = 0.0;
+  EXPECT_TRUE(torch::equal(CrossViewConsistency(pair.depth, pair.K, pair.T, options).consistent, plain.consistent));
+  options.min_triangulation_angle_deg = 181.0;
+  EXPECT_THROW(options.Check(), Error);
 }
 
 TEST(ConsistencyTest, PairsSelectTheNeighbours) {

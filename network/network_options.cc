@@ -83,6 +83,9 @@ void ConsistencyOptions::Check() const {
   MVS2_CHECK(std::isfinite(pixel_tau), "ConsistencyOptions.pixel_tau must be finite, got " << pixel_tau);
   MVS2_CHECK(min_consistent_views >= 0,
              "ConsistencyOptions.min_consistent_views must not be negative, got " << min_consistent_views);
+  MVS2_CHECK(std::isfinite(min_triangulation_angle_deg) && min_triangulation_angle_deg >= 0.0 &&
+                 min_triangulation_angle_deg <= 180.0,
+             "ConsistencyOptions.min_triangulation_angle_deg must be in [0, 180], got " << min_triangulation_angle_deg);
 }
 
 }  // namespace network

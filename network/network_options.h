@@ -61,6 +61,10 @@ struct ConsistencyOptions {
   bool bilinear = false;
   // A pixel passes the geometric filter when at least this many neighbours are consistent with it.
   int min_consistent_views = 1;
+  // A neighbour j counts as consistent only where the rays from both camera centres to the pixel's point (of
+  // D_i) meet at an angle of at least this many degrees (COLMAP's filter_min_triangulation_angle): a point
+  // seen along almost the same ray gives no evidence of its depth. 0 = no such check.
+  double min_triangulation_angle_deg = 0.0;
 
   void Check() const;
 };

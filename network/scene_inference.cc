@@ -359,21 +359,36 @@ void SceneInference::FilterGeometric(const ViewSet& views, const std::vector<int
     }
     GeometricViewDepth result;
     const int w = raw.width(), h = raw.height();
+    ConsistencyOptions consistency = impl.options.consistency;
+    consistency.min_consistent_views =
+        std::min(consistency.min_consistent_views, static_cast<int>(SourcesOf(view).size()));
+    result.sources.assign(members.begin() + 1, members.end());
     if (N == 1) {
-      result.depth = DepthMap(w, h, 0.0f);
+      // No source to check against: only a filter that asks for none keeps the depth.
+      const bool keep = consistency.min_consistent_views == 0;
+      result.depth = keep ? raw : DepthMap(w, h, 0.0f);
       result.consistent_views = DepthMap(w, h, 0.0f);
       result.occlusion = DepthMap(w, h, 0.0f);
-      for (size_t p = 0; p < raw.data().size(); ++p) result.occlusion.data()[p] = raw.data()[p] > 0 ? 1.0f : 0.0f;
+      if (!keep) {
+        for (size_t p = 0; p < raw.data().size(); ++p) result.occlusion.data()[p] = raw.data()[p] > 0 ? 1.0f : 0.0f;
+      }
     } else {
       torch::Tensor pairs = torch::zeros({N, N});
       pairs[0].slice(0, 1, N).fill_(1.0f);
       const ConsistencyResult c = CrossViewConsistency(torch::stack(depth).to(device), torch::stack(K).to(device),
-                                                       torch::stack(T).to(device), impl.options.consistency, pairs);
+                                                       torch::stack(T).to(device), consistency, pairs);
       const torch::Tensor valid = c.valid[0].slice(0, 0, h).slice(1, 0, w).cpu();
       const torch::Tensor d0 = depth[0][0].slice(0, 0, h).slice(1, 0, w);
       result.depth = TensorToMap(d0 * valid);
       result.occlusion = TensorToMap((d0 > 0).to(torch::kFloat) * (1.0 - valid));
       result.consistent_views = TensorToMap(c.count[0].slice(0, 0, h).slice(1, 0, w));
+      const torch::Tensor per_source = c.consistent[0].slice(1, 0, h).slice(2, 0, w).cpu().to(torch::kUInt8).contiguous();
+      for (int64_t k = 1; k < N; ++k) {
+        Mask mask(w, h);
+        const torch::Tensor m = per_source[k].contiguous();
+        std::copy(m.data_ptr<uint8_t>(), m.data_ptr<uint8_t>() + static_cast<size_t>(w) * h, mask.data().begin());
+        result.consistent_with.push_back(std::move(mask));
+      }
     }
     sink(ref, std::move(result));
     if (progress) progress->Step(view.name);

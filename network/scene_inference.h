@@ -67,6 +67,11 @@ struct GeometricViewDepth {
   DepthMap depth;             // raw depth, 0 where the pixel failed the cross-view check
   DepthMap occlusion;         // 1 where a pixel with depth failed the check, else 0
   DepthMap consistent_views;  // sources consistent with each pixel (a count)
+  // Which sources those are (e.g. for COLMAP's consistency graph): the sources checked against, i.e. those of
+  // SourcesOf(view) that have a raw depth, in that order, and for each a mask (1 = consistent) at the map's
+  // size. consistent_views is the sum of the masks.
+  std::vector<int> sources;
+  std::vector<Mask> consistent_with;
 };
 
 struct SceneInferenceStats {
@@ -96,7 +101,10 @@ class SceneInference {
                   const std::function<void(int view, RawViewDepth&& result)>& sink);
 
   // Pass 2: the geometric filter of each reference against the raw depths of its first num_views neighbours
-  // (those `raw_depths` has), keeping at most one neighbourhood of maps in memory.
+  // (those `raw_depths` has), keeping at most one neighbourhood of maps in memory. A pixel passes with at least
+  // min(consistency.min_consistent_views, SourcesOf(view).size()) consistent sources: as COLMAP caps its
+  // filter_min_num_consistent, a reference with fewer sources than asked for is judged by all it has; 0 keeps
+  // every pixel with depth (nothing filtered).
   void FilterGeometric(const ViewSet& views, const std::vector<int>& references, const DepthLoader& raw_depths,
                        const std::function<void(int view, GeometricViewDepth&& result)>& sink);
 

@@ -202,6 +202,36 @@ TEST_F(SceneInferenceTest, GeometricFilterKeepsConsistentDepthAndFlagsAWrongNeig
     }
   }
   EXPECT_GT(kept, with_depth * 8 / 10) << kept << " of " << with_depth;
+  // Which sources agreed, per pixel: one mask per source checked, summing to the count.
+  ASSERT_EQ(exact[2].sources, (std::vector<int>{1, 3}));
+  ASSERT_EQ(exact[2].consistent_with.size(), 2u);
+  size_t with_both = 0;
+  for (size_t p = 0; p < d.data().size(); ++p) {
+    const int a = exact[2].consistent_with[0].data()[p], b = exact[2].consistent_with[1].data()[p];
+    ASSERT_LE(a, 1);
+    ASSERT_LE(b, 1);
+    ASSERT_EQ(static_cast<float>(a + b), exact[2].consistent_views.data()[p]);
+    with_both += a + b == 2 ? 1 : 0;
+  }
+  EXPECT_GT(with_both, 0u);
+  EXPECT_LT(with_both, kept);
+  // Asking for both sources keeps fewer pixels; asking for more than the reference has is capped (as COLMAP
+  // caps filter_min_num_consistent); 0 keeps every pixel with depth.
+  auto filter_with = [&](int min_consistent) {
+    SceneInferenceOptions options = Options();
+    options.consistency.min_consistent_views = min_consistent;
+    SceneInference strict(options);
+    GeometricViewDepth out;
+    strict.FilterGeometric(views_, {2}, [&](int v) { return depths[v]; },
+                           [&](int, GeometricViewDepth&& g) { out = std::move(g); });
+    return out;
+  };
+  const GeometricViewDepth two = filter_with(2);
+  EXPECT_EQ(two.depth.CountValid(), with_both);
+  EXPECT_EQ(filter_with(5).depth.data(), two.depth.data());
+  const GeometricViewDepth none = filter_with(0);
+  EXPECT_EQ(none.depth.data(), d.data());
+  for (float o : none.occlusion.data()) ASSERT_EQ(o, 0.0f);
   // Both sources 10% too far: nothing agrees any more.
   for (int s : {1, 3})
     for (float& z : depths[s].data()) z *= 1.1f;
@@ -219,6 +249,8 @@ TEST_F(SceneInferenceTest, GeometricFilterKeepsConsistentDepthAndFlagsAWrongNeig
     ASSERT_EQ(alone[2].depth.data()[p], 0.0f);
     ASSERT_EQ(alone[2].occlusion.data()[p], d.data()[p] > 0 ? 1.0f : 0.0f);
   }
+  EXPECT_TRUE(alone[2].sources.empty());
+  EXPECT_TRUE(alone[2].consistent_with.empty());
 }
 
 TEST_F(SceneInferenceTest, ProgressLinePerViewAndClearErrors) {
