@@ -10,6 +10,7 @@ mvs2_library(mvs2_colmap_plugin
   SOURCES
     alignment.cc
     colmap_runner.cc
+    consistency_graph.cc
     dense_io.cc
     depth_range.cc
     image_codecs.cc
@@ -29,6 +30,7 @@ if(MVS2_BUILD_TESTS)
     SOURCES
       alignment_test.cc
       colmap_runner_test.cc
+      consistency_graph_test.cc
       dense_io_colmap_test.cc
       dense_io_test.cc
       depth_range_test.cc
