@@ -11,6 +11,7 @@ if(MVS2_BUILD_TESTS)
   # Its tests write their own small checkpoint (network/checkpoint.h).
   mvs2_test(patch_match_stereo_test
     SOURCES
+      colmap_options_test.cc
       patch_match_stereo_test.cc
     LIBS mvs2_patch_match_stereo mvs2_synth mvs2_network ${TORCH_LIBRARIES})
   # The committed models/mvs2_default.pt against an untrained model on a held-out scene (issue 7).

@@ -3,13 +3,16 @@
 #include <sys/resource.h>
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <iostream>
 #include <sstream>
 
 #include <opencv2/imgproc.hpp>
 
+#include "colmap_plugin/consistency_graph.h"
 #include "colmap_plugin/dense_io.h"
 #include "colmap_plugin/depth_range.h"
 #include "colmap_plugin/sparse_model.h"
@@ -19,6 +22,7 @@
 #include "core/file_io.h"
 #include "core/hash.h"
 #include "core/progress.h"
+#include "core/strings.h"
 #include "network/adaptation.h"
 #include "network/default_weights.h"
 #include "network/scene_inference.h"
@@ -27,9 +31,47 @@ namespace fs = std::filesystem;
 
 namespace mvs2 {
 
+namespace {
+
+std::string Lower(std::string text) {
+  std::transform(text.begin(), text.end(), text.begin(), [](unsigned char c) { return std::tolower(c); });
+  return text;
+}
+
+// COLMAP's gpu_index: "-1", "K" or "K,L,..." (its CSVToVector<int>, each at least -1); throws naming the text.
+std::vector<int> ParseGpuIndices(const std::string& text) {
+  std::vector<int> indices;
+  for (std::string item : SplitString(text, ',')) {
+    item.erase(0, item.find_first_not_of(" \t"));
+    item.erase(item.find_last_not_of(" \t") + 1);
+    size_t used = 0;
+    int value = -2;
+    try {
+      value = std::stoi(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    MVS2_CHECK(!item.empty() && used == item.size() && value >= -1,
+               "patch_match_stereo: --PatchMatchStereo.gpu_index must be -1, a GPU index or a comma-separated list "
+               "of them, got '" << text << "'");
+    indices.push_back(value);
+  }
+  MVS2_CHECK(!indices.empty(), "patch_match_stereo: --PatchMatchStereo.gpu_index must be -1, a GPU index or a "
+                               "comma-separated list of them, got an empty value");
+  return indices;
+}
+
+std::string FormatNumber(double value) {
+  std::ostringstream out;
+  out << value;
+  return out.str();
+}
+
+}  // namespace
+
 void PatchMatchStereoOptions::Check() const {
   MVS2_CHECK(!workspace_path.empty(), "patch_match_stereo: --workspace_path is required");
-  MVS2_CHECK(workspace_format == "COLMAP",
+  MVS2_CHECK(Lower(workspace_format) == "colmap",
              "patch_match_stereo: only --workspace_format COLMAP is supported, got '" << workspace_format << "'");
   MVS2_CHECK(max_image_size == -1 || max_image_size >= 16,
              "patch_match_stereo: --PatchMatchStereo.max_image_size must be -1 or at least 16, got " << max_image_size);
@@ -40,6 +82,104 @@ void PatchMatchStereoOptions::Check() const {
   MVS2_CHECK(adapt_iters >= 0, "patch_match_stereo: --adapt_iters must not be negative, got " << adapt_iters);
   MVS2_CHECK(num_threads == -1 || num_threads >= 1,
              "patch_match_stereo: --num_threads must be -1 (all cores) or at least 1, got " << num_threads);
+  MVS2_CHECK(!memory_budget_gb || std::isfinite(*memory_budget_gb),
+             "patch_match_stereo: --memory_budget_gb must be a number, got " << *memory_budget_gb);
+  const ColmapPatchMatchOptions& c = colmap;
+  if (c.gpu_index) ParseGpuIndices(*c.gpu_index);
+  if (c.depth_min || c.depth_max) {
+    const double low = c.depth_min.value_or(-1.0), high = c.depth_max.value_or(-1.0);
+    MVS2_CHECK((low == -1.0 && high == -1.0) || (low > 0.0 && high > low && std::isfinite(high)),
+               "patch_match_stereo: --PatchMatchStereo.depth_min and --PatchMatchStereo.depth_max must both be "
+               "positive with depth_min < depth_max, or both -1 (the sparse model's ranges), got "
+                   << low << " and " << high);
+  }
+  if (c.filter_min_triangulation_angle) {
+    const double angle = *c.filter_min_triangulation_angle;
+    MVS2_CHECK(std::isfinite(angle) && angle >= 0.0 && angle <= 180.0,
+               "patch_match_stereo: --PatchMatchStereo.filter_min_triangulation_angle must be in [0, 180] degrees, "
+               "got " << angle);
+  }
+  MVS2_CHECK(!c.filter_min_num_consistent || *c.filter_min_num_consistent >= 0,
+             "patch_match_stereo: --PatchMatchStereo.filter_min_num_consistent must not be negative, got "
+                 << *c.filter_min_num_consistent);
+  // COLMAP also takes 0 (nothing can pass); the network's check reads 0 as "no pixel test", so it is refused.
+  MVS2_CHECK(!c.filter_geom_consistency_max_cost ||
+                 (std::isfinite(*c.filter_geom_consistency_max_cost) && *c.filter_geom_consistency_max_cost > 0.0),
+             "patch_match_stereo: --PatchMatchStereo.filter_geom_consistency_max_cost must be positive (pixels), got "
+                 << *c.filter_geom_consistency_max_cost);
+  MVS2_CHECK(!c.cache_size || (std::isfinite(*c.cache_size) && *c.cache_size > 0.0),
+             "patch_match_stereo: --PatchMatchStereo.cache_size must be positive (GB), got " << *c.cache_size);
+  MVS2_CHECK(!c.random_seed || *c.random_seed >= 0,
+             "patch_match_stereo: --random_seed must not be negative, got " << *c.random_seed);
+}
+
+PatchMatchStereoSettings ResolvePatchMatchStereoOptions(const PatchMatchStereoOptions& options) {
+  options.Check();
+  const ColmapPatchMatchOptions& c = options.colmap;
+  PatchMatchStereoSettings settings;
+  std::vector<std::string>& warnings = settings.warnings;
+
+  settings.device = options.device;
+  if (c.gpu_index) {
+    const std::vector<int> gpus = ParseGpuIndices(*c.gpu_index);
+    if (gpus[0] >= 0) settings.device = "cuda:" + std::to_string(gpus[0]);
+    if (gpus.size() > 1) {
+      warnings.push_back("--PatchMatchStereo.gpu_index " + *c.gpu_index + ": the network runs on one device, " +
+                         settings.device + (gpus[0] >= 0 ? " (the first of the list)" : " (the list starts with -1)"));
+    }
+  }
+
+  if (options.memory_budget_gb) {
+    settings.memory_budget_gb = *options.memory_budget_gb;
+    if (c.cache_size) {
+      warnings.push_back("--PatchMatchStereo.cache_size " + FormatNumber(*c.cache_size) + " ignored: --memory_budget_gb " +
+                         FormatNumber(*options.memory_budget_gb) + " is given and wins");
+    }
+  } else if (c.cache_size) {
+    settings.memory_budget_gb = *c.cache_size;
+  }
+
+  if (c.depth_min.value_or(-1.0) > 0.0) {
+    settings.depth_min = *c.depth_min;
+    settings.depth_max = *c.depth_max;
+  }
+
+  // The geometric filter. filter = false keeps every pixel with depth (and so writes the photometric depth);
+  // the per-source checks still run, and shape the consistency graph.
+  if (c.filter_min_num_consistent) settings.consistency.min_consistent_views = *c.filter_min_num_consistent;
+  if (c.filter && !*c.filter) settings.consistency.min_consistent_views = 0;
+  if (c.filter_min_triangulation_angle) {
+    settings.consistency.min_triangulation_angle_deg = *c.filter_min_triangulation_angle;
+  }
+  if (c.filter_geom_consistency_max_cost) settings.consistency.pixel_tau = *c.filter_geom_consistency_max_cost;
+  if (!options.geom_consistency) {
+    // COLMAP filters its photometric maps with these when geom_consistency is off; the network's are never
+    // filtered, and there is no geometric pass to apply them to.
+    const auto unused = [&](const char* name) {
+      warnings.push_back(std::string("--PatchMatchStereo.") + name +
+                         " applies to the geometric pass, which --PatchMatchStereo.geom_consistency false turns "
+                         "off: ignored (the photometric maps are not filtered)");
+    };
+    if (c.filter.value_or(false)) unused("filter");
+    if (c.filter_min_triangulation_angle) unused("filter_min_triangulation_angle");
+    if (c.filter_min_num_consistent) unused("filter_min_num_consistent");
+    if (c.filter_geom_consistency_max_cost) unused("filter_geom_consistency_max_cost");
+    if (c.write_consistency_graph) {
+      warnings.push_back("--PatchMatchStereo.write_consistency_graph needs the geometric pass "
+                         "(--PatchMatchStereo.geom_consistency true): no consistency graph is written");
+    }
+  }
+  settings.consistency.Check();
+
+  if (c.random_seed) settings.adapt_seed = static_cast<uint64_t>(*c.random_seed);
+  if (c.pmvs_option_name) {
+    warnings.push_back("--pmvs_option_name " + *c.pmvs_option_name +
+                       " applies to --workspace_format PMVS only (not supported), ignored");
+  }
+  for (const std::string& name : c.ignored) {
+    warnings.push_back("--" + name + " does not apply to the network (COLMAP's patch-match parameter), ignored");
+  }
+  return settings;
 }
 
 namespace {
@@ -58,9 +198,17 @@ std::vector<std::string> RawMapPaths(const std::string& ws, const std::string& n
           colmap::MapPath(ws, name, colmap::MapKind::kNormal, "photometric"), ConfidencePath(ws, name)};
 }
 
-std::vector<std::string> GeometricMapPaths(const std::string& ws, const std::string& name) {
-  return {colmap::MapPath(ws, name, colmap::MapKind::kDepth, "geometric"),
-          colmap::MapPath(ws, name, colmap::MapKind::kNormal, "geometric"), OcclusionPath(ws, name)};
+// Where COLMAP writes the consistency graph of the geometric pass.
+std::string ConsistencyGraphPath(const std::string& workspace, const std::string& name) {
+  return (fs::path(workspace) / "stereo" / "consistency_graphs" / (name + ".geometric.bin")).string();
+}
+
+std::vector<std::string> GeometricMapPaths(const std::string& ws, const std::string& name, bool with_graph) {
+  std::vector<std::string> paths = {colmap::MapPath(ws, name, colmap::MapKind::kDepth, "geometric"),
+                                    colmap::MapPath(ws, name, colmap::MapKind::kNormal, "geometric"),
+                                    OcclusionPath(ws, name)};
+  if (with_graph) paths.push_back(ConsistencyGraphPath(ws, name));
+  return paths;
 }
 
 bool AllExist(const std::vector<std::string>& paths) {
@@ -80,6 +228,38 @@ RgbImage LoadImage(const std::string& path, const Camera& camera) {
   return resized;
 }
 
+// A mask at the map's size: nearest neighbour, so it stays 0 / non-zero.
+Mask LoadMask(const std::string& path, const Camera& camera) {
+  Mask mask = colmap::ReadMask(path);
+  if (mask.width() == camera.width() && mask.height() == camera.height()) return mask;
+  Mask resized(camera.width(), camera.height());
+  const cv::Mat src(mask.height(), mask.width(), CV_8UC1, mask.data().data());
+  cv::Mat dst(resized.height(), resized.width(), CV_8UC1, resized.data().data());
+  cv::resize(src, dst, dst.size(), 0, 0, cv::INTER_NEAREST);
+  return resized;
+}
+
+// The views of `views` that `keep` marks, their neighbour lists renumbered (dropped neighbours left out);
+// kept[k] is the index in `views` of new view k.
+ViewSet KeepViews(const ViewSet& views, const std::vector<bool>& keep, std::vector<int>* kept) {
+  std::vector<int> new_index(views.size(), -1);
+  kept->clear();
+  for (size_t v = 0; v < views.size(); ++v) {
+    if (!keep[v]) continue;
+    new_index[v] = static_cast<int>(kept->size());
+    kept->push_back(static_cast<int>(v));
+  }
+  std::vector<View> out;
+  for (const int v : *kept) {
+    View view = views[v];
+    view.neighbors.clear();
+    for (const int n : views[v].neighbors)
+      if (new_index[n] >= 0) view.neighbors.push_back(new_index[n]);
+    out.push_back(std::move(view));
+  }
+  return ViewSet(std::move(out));
+}
+
 // Image names may hold folders ("sub/0001.png"): the maps' folders are made as needed.
 void WriteMap(const std::string& path, const DepthMap& map) {
   CreateDirectories(fs::path(path).parent_path().string());
@@ -96,13 +276,15 @@ void WriteMap(const std::string& path, const NormalMap& map) {
 // after the checkpoint) names the source weights' content hash and the settings; a rerun with the same ones
 // reuses the checkpoint instead of adapting again.
 std::string AdaptToScene(const std::string& ws, const std::string& weights, const ViewSet& views,
-                         const PatchMatchStereoOptions& options, double* seconds, std::ostream* log) {
+                         const PatchMatchStereoOptions& options, const PatchMatchStereoSettings& resolved,
+                         double* seconds, std::ostream* log) {
   const fs::path adapted = fs::path(ws) / "stereo" / "mvs2_adapted.pt";
   const fs::path record = fs::path(ws) / "stereo" / "mvs2_adapted.txt";
   network::AdaptationOptions adapt;
   adapt.iterations = options.adapt_iters;
-  adapt.device = options.device;
+  adapt.device = resolved.device;
   adapt.num_threads = options.num_threads;
+  if (resolved.adapt_seed) adapt.seed = *resolved.adapt_seed;
   std::ostringstream settings;
   settings << "weights_hash=" << HexDigest(Fnv1a64(ReadFile(weights))) << "\niterations=" << adapt.iterations
            << "\ncrop=" << adapt.crop_width << "x" << adapt.crop_height << "\nlearning_rate=" << adapt.learning_rate
@@ -144,8 +326,16 @@ double PeakRssGb() {
 }  // namespace
 
 PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& options) {
-  options.Check();
+  const PatchMatchStereoSettings settings = ResolvePatchMatchStereoOptions(options);
+  const ColmapPatchMatchOptions& colmap_options = options.colmap;
   const auto start = std::chrono::steady_clock::now();
+  PatchMatchStereoSummary summary;
+  const auto warn = [&](const std::string& line) {
+    summary.warnings.push_back(line);
+    std::cout << "patch_match_stereo: warning: " << line << std::endl;
+  };
+  for (const std::string& line : settings.warnings) warn(line);
+
   const std::string& ws = options.workspace_path;
   MVS2_CHECK(fs::is_directory(ws), ws << ": the workspace folder does not exist");
   MVS2_CHECK(fs::is_directory(fs::path(ws) / "images"),
@@ -155,17 +345,67 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
   std::ostream* log = options.verbose ? &std::cout : nullptr;
 
   const colmap::Reconstruction model = colmap::ReadSparseModel((fs::path(ws) / "sparse").string());
-  const colmap::WorkspaceViewSelection selection = colmap::SelectWorkspaceViews(ws, colmap::ViewSelectionOptions());
-  ViewSet views = colmap::MakeViewSet(model, selection.neighbors, colmap::DepthRangeOptions(), log);
+  colmap::WorkspaceViewSelection selection;
+  if (colmap_options.config_path.empty()) {
+    selection = colmap::SelectWorkspaceViews(ws, colmap::ViewSelectionOptions());
+  } else {
+    // COLMAP reads --config_path instead of the workspace's file, as it is: so do we, and never write it.
+    selection.config_path = colmap_options.config_path;
+    MVS2_CHECK(fs::is_regular_file(selection.config_path),
+               selection.config_path << ": the --config_path file does not exist");
+    selection.neighbors = colmap::NeighborsFromPatchMatchConfig(
+        model, colmap::ReadPatchMatchConfig(selection.config_path), colmap::ViewSelectionOptions(),
+        selection.config_path);
+    selection.from_user_config = true;
+  }
+  ViewSet all_views = colmap::MakeViewSet(model, selection.neighbors, colmap::DepthRangeOptions(), log);
+  if (settings.depth_min > 0.0) {
+    for (size_t v = 0; v < all_views.size(); ++v) {
+      all_views[v].depth_min = settings.depth_min;
+      all_views[v].depth_max = settings.depth_max;
+    }
+  }
   if (options.max_image_size > 0) {
-    for (size_t v = 0; v < views.size(); ++v) views[v].camera = views[v].camera.scaled_to_max_size(options.max_image_size);
+    for (size_t v = 0; v < all_views.size(); ++v) {
+      all_views[v].camera = all_views[v].camera.scaled_to_max_size(options.max_image_size);
+    }
   }
 
-  PatchMatchStereoSummary summary;
+  // Images whose file is missing. One that is a reference or a source is an error, unless allowed: then it is
+  // dropped, as a reference and as a source. Those no reference uses are dropped either way (COLMAP never
+  // reads them), so that adaptation, which reads every image, does not trip over them.
+  std::vector<bool> used(all_views.size(), false), keep(all_views.size(), true);
+  for (size_t v = 0; v < all_views.size(); ++v) {
+    if (all_views[v].neighbors.empty()) continue;
+    used[v] = true;
+    for (const int n : all_views[v].neighbors) used[n] = true;
+  }
+  for (size_t v = 0; v < all_views.size(); ++v) {
+    const std::string path = (fs::path(ws) / "images" / all_views[v].name).string();
+    if (fs::is_regular_file(path)) continue;
+    keep[v] = false;
+    if (!used[v]) {
+      if (log != nullptr) *log << "patch_match_stereo: " << path << " is missing; no reference uses it" << std::endl;
+      continue;
+    }
+    MVS2_CHECK(colmap_options.allow_missing_files,
+               path << ": image file missing (the sparse model lists '" << all_views[v].name
+                    << "'; --PatchMatchStereo.allow_missing_files 1 skips such images)");
+    summary.skipped.push_back(all_views[v].name + ": image file " + path +
+                              " is missing (--PatchMatchStereo.allow_missing_files)");
+  }
+  // model_index[v]: the image's index in the sparse model (file order), as COLMAP numbers images.
+  std::vector<int> model_index;
+  ViewSet views = KeepViews(all_views, keep, &model_index);
+
   std::vector<int> references;
   for (size_t v = 0; v < views.size(); ++v) {
     if (views[v].neighbors.empty()) {
-      summary.skipped.push_back(views[v].name + ": no neighbour view in " + selection.config_path);
+      if (!all_views[model_index[v]].neighbors.empty()) {
+        summary.skipped.push_back(views[v].name + ": no neighbour view with an image file left");
+      } else {
+        summary.skipped.push_back(views[v].name + ": no neighbour view in " + selection.config_path);
+      }
       continue;
     }
     references.push_back(static_cast<int>(v));
@@ -173,11 +413,13 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
   for (const std::string& s : summary.skipped) std::cout << "patch_match_stereo: skipped " << s << std::endl;
   MVS2_CHECK(!references.empty(), ws << ": no image has a neighbour view to match against");
 
+  const bool write_graph = colmap_options.write_consistency_graph && options.geom_consistency;
   std::vector<int> raw_todo, geometric_todo;
   for (const int v : references) {
     const std::string& name = views[v].name;
     const bool raw_done = !options.overwrite && AllExist(RawMapPaths(ws, name));
-    const bool geometric_done = !options.geom_consistency || (raw_done && AllExist(GeometricMapPaths(ws, name)));
+    const bool geometric_done =
+        !options.geom_consistency || (raw_done && AllExist(GeometricMapPaths(ws, name, write_graph)));
     if (!raw_done) raw_todo.push_back(v);
     if (!geometric_done) geometric_todo.push_back(v);
     if (raw_done && geometric_done) ++summary.num_resumed;
@@ -188,20 +430,43 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
          << " images already have all their maps (resumed; --overwrite recomputes them)" << std::endl;
   }
 
+  // Masks of the images whose maps this run computes, checked before the network starts.
+  std::vector<std::string> mask_paths(views.size());
+  if (!options.mask_path.empty()) {
+    MVS2_CHECK(fs::is_directory(options.mask_path), options.mask_path << ": the --mask_path folder does not exist");
+    for (const int v : raw_todo) {
+      const std::string path = (fs::path(options.mask_path) / (views[v].name + ".png")).string();
+      if (fs::is_regular_file(path)) {
+        mask_paths[v] = path;
+        continue;
+      }
+      MVS2_CHECK(colmap_options.allow_missing_files,
+                 path << ": mask file missing for image '" << views[v].name
+                      << "' (--mask_path; --PatchMatchStereo.allow_missing_files 1 leaves such images unmasked)");
+      warn(views[v].name + ": no mask " + path + ", left unmasked (--PatchMatchStereo.allow_missing_files)");
+    }
+    if (raw_todo.size() < references.size()) {
+      warn("--mask_path applies to the maps computed by this run: " + std::to_string(references.size() - raw_todo.size()) +
+           " images keep the photometric maps they have (--overwrite recomputes them)");
+    }
+  }
+
   for (const char* dir : {"depth_maps", "normal_maps", "confidence_maps", "occlusion_maps"}) {
     CreateDirectories((fs::path(ws) / "stereo" / dir).string());
   }
+  if (write_graph) CreateDirectories((fs::path(ws) / "stereo" / "consistency_graphs").string());
   if (!raw_todo.empty() || !geometric_todo.empty()) {
     network::SceneInferenceOptions inference_options;
     inference_options.checkpoint_path =
         options.adapt_iters > 0 && !raw_todo.empty()
-            ? AdaptToScene(ws, weights, views, options, &summary.adapt_seconds, log)
+            ? AdaptToScene(ws, weights, views, options, settings, &summary.adapt_seconds, log)
             : weights;
-    inference_options.device = options.device;
+    inference_options.device = settings.device;
     inference_options.num_threads = options.num_threads;
     inference_options.num_depths = options.num_depths;
     inference_options.num_views = options.num_views;
-    inference_options.memory_budget_gb = options.memory_budget_gb;
+    inference_options.memory_budget_gb = settings.memory_budget_gb;
+    inference_options.consistency = settings.consistency;
     inference_options.verbose = options.verbose;
     network::SceneInference inference(inference_options);
 
@@ -211,6 +476,15 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
       };
       inference.PredictRaw(views, raw_todo, images, [&](int v, network::RawViewDepth&& result) {
         const std::string& name = views[v].name;
+        if (!mask_paths[v].empty()) {
+          // Before anything is written: masked pixels never become depth, for the geometric pass or fusion.
+          const Mask mask = LoadMask(mask_paths[v], views[v].camera);
+          for (size_t p = 0; p < mask.data().size(); ++p) {
+            if (mask.data()[p] != 0) continue;
+            result.depth.data()[p] = 0.0f;
+            result.confidence.data()[p] = 0.0f;
+          }
+        }
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "photometric"), result.depth);
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kNormal, "photometric"),
                                NormalsFromDepth(result.depth, views[v].camera));
@@ -231,6 +505,23 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
       };
       inference.FilterGeometric(views, geometric_todo, raw_depths, [&](int v, network::GeometricViewDepth&& result) {
         const std::string& name = views[v].name;
+        if (write_graph) {
+          const int w = result.depth.width(), h = result.depth.height();
+          colmap::ConsistencyGraph graph(w, h);
+          std::vector<int> images;
+          for (int row = 0; row < h; ++row) {
+            for (int col = 0; col < w; ++col) {
+              images.clear();
+              for (size_t k = 0; k < result.sources.size(); ++k) {
+                if (result.consistent_with[k].at(row, col) != 0) images.push_back(model_index[result.sources[k]]);
+              }
+              if (!images.empty()) graph.Add(row, col, images);
+            }
+          }
+          const std::string path = ConsistencyGraphPath(ws, name);
+          CreateDirectories(fs::path(path).parent_path().string());
+          colmap::WriteConsistencyGraph(path, graph);
+        }
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "geometric"), result.depth);
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kNormal, "geometric"),
                                NormalsFromDepth(result.depth, views[v].camera));

@@ -1,11 +1,20 @@
 #include "pipelines/patch_match_stereo/patch_match_stereo.h"
 
+#include <algorithm>
 #include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <set>
+#include <sstream>
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include "colmap_plugin/consistency_graph.h"
 #include "colmap_plugin/dense_io.h"
+#include "colmap_plugin/sparse_model.h"
 #include "core/error.h"
 #include "core/file_io.h"
 #include "network/checkpoint.h"
@@ -64,6 +73,21 @@ class PatchMatchStereoTest : public ::testing::Test {
     MakeWorkspaceFromSynth(SynthDir(), ws);
     fs::remove_all(ws + "/stereo");
     fs::create_directories(ws + "/stereo");
+    return ws;
+  }
+
+  // A workspace whose photometric maps are the exact depths (with confidence 1): a run keeps them, and only the
+  // geometric pass works, on depths that agree wherever two views see the same surface.
+  static std::string MakeWorkspaceWithExactDepth(const std::string& name) {
+    const std::string ws = dir_->path() + "/" + name;
+    MakeWorkspaceFromSynth(SynthDir(), ws, MapPerturbation(), "photometric");
+    fs::create_directories(ws + "/stereo/confidence_maps");
+    for (const colmap::Image& image : colmap::ReadSparseModel(ws + "/sparse").images) {
+      const DepthMap depth =
+          colmap::ReadDepthMap(colmap::MapPath(ws, image.name, colmap::MapKind::kDepth, "photometric"));
+      colmap::WriteDepthMap(ws + "/stereo/confidence_maps/" + image.name + ".bin",
+                            DepthMap(depth.width(), depth.height(), 1.0f));
+    }
     return ws;
   }
 
@@ -228,6 +252,459 @@ void ExpectError(const PatchMatchStereoOptions& options, const std::string& part
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find(part), std::string::npos) << e.what();
   }
+}
+
+// --PatchMatchStereo.depth_min/depth_max: every view sweeps that range instead of its sparse points' one, so
+// the soft-argmin depths lie in it.
+TEST_F(PatchMatchStereoTest, DepthMinMaxReplaceEveryViewsRange) {
+  const std::string ws = MakeWorkspace("depth_range");
+  PatchMatchStereoOptions options = Options(ws);
+  options.max_image_size = 64;
+  options.geom_consistency = false;
+  options.colmap.depth_min = 100.0;
+  options.colmap.depth_max = 200.0;
+  RunPatchMatchStereo(options);
+  const std::vector<std::string> names = colmap::ReadFusionConfig(ws + "/stereo/fusion.cfg");
+  ASSERT_EQ(names.size(), 6u);
+  const std::string plain_ws = MakeWorkspace("depth_range_plain");
+  options = Options(plain_ws);
+  options.max_image_size = 64;
+  options.geom_consistency = false;
+  RunPatchMatchStereo(options);
+  for (const std::string& name : names) {
+    const DepthMap given = colmap::ReadDepthMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "photometric"));
+    const DepthMap plain =
+        colmap::ReadDepthMap(colmap::MapPath(plain_ws, name, colmap::MapKind::kDepth, "photometric"));
+    const auto [lo, hi] = std::minmax_element(given.data().begin(), given.data().end());
+    EXPECT_GE(*lo, 100.0f * 0.99f) << name;
+    EXPECT_LE(*hi, 200.0f * 1.01f) << name;
+    EXPECT_LT(*std::max_element(plain.data().begin(), plain.data().end()), 50.0f) << name;
+  }
+}
+
+// --PatchMatchStereo.filter false: the geometric maps are the photometric ones, nothing is occluded. A stricter
+// filter_min_num_consistent keeps fewer pixels (more than the sources are capped to all of them, as in
+// COLMAP), and so does a smaller filter_geom_consistency_max_cost. On exact depths, so that the counts mean
+// something.
+TEST_F(PatchMatchStereoTest, FilterOptionsShapeTheGeometricMaps) {
+  const auto run = [&](const std::string& name, const ColmapPatchMatchOptions& colmap) {
+    const std::string ws = MakeWorkspaceWithExactDepth(name);
+    PatchMatchStereoOptions options = Options(ws);
+    options.colmap = colmap;
+    const PatchMatchStereoSummary summary = RunPatchMatchStereo(options);
+    EXPECT_EQ(summary.num_images, 6);
+    return ws;
+  };
+  ColmapPatchMatchOptions unfiltered;
+  unfiltered.filter = false;
+  const std::string ws = run("filter_off", unfiltered);
+  const std::vector<std::string> names = colmap::ReadFusionConfig(ws + "/stereo/fusion.cfg");
+  ASSERT_EQ(names.size(), 6u);
+  for (const std::string& name : names) {
+    const DepthMap raw = colmap::ReadDepthMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "photometric"));
+    ASSERT_GT(raw.CountValid(), raw.NumPixels() / 2);
+    EXPECT_EQ(colmap::ReadDepthMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "geometric")).data(), raw.data());
+    const DepthMap occlusion = colmap::ReadDepthMap(ws + "/stereo/occlusion_maps/" + name + ".bin");
+    EXPECT_EQ(occlusion.CountValid(), 0u) << name;
+  }
+
+  ColmapPatchMatchOptions two, capped, strict_cost;
+  two.filter_min_num_consistent = 2;
+  capped.filter_min_num_consistent = 5;
+  strict_cost.filter_geom_consistency_max_cost = 0.1;
+  const std::string ws_plain = run("filter_plain", ColmapPatchMatchOptions());
+  const std::string ws_two = run("filter_two", two), ws_capped = run("filter_capped", capped);
+  const std::string ws_strict = run("filter_strict", strict_cost);
+  size_t kept_plain = 0, kept_two = 0, kept_strict = 0;
+  for (const std::string& name : names) {
+    const auto geometric = [&](const std::string& w) {
+      return colmap::ReadDepthMap(colmap::MapPath(w, name, colmap::MapKind::kDepth, "geometric"));
+    };
+    const DepthMap g_plain = geometric(ws_plain), g_two = geometric(ws_two), g_strict = geometric(ws_strict);
+    for (size_t p = 0; p < g_plain.data().size(); ++p) {
+      if (g_two.data()[p] > 0) {
+        ASSERT_GT(g_plain.data()[p], 0.0f) << name << " pixel " << p;
+      }
+      if (g_strict.data()[p] > 0) {
+        ASSERT_GT(g_plain.data()[p], 0.0f) << name << " pixel " << p;
+      }
+    }
+    EXPECT_EQ(geometric(ws_capped).data(), g_two.data()) << name;
+    kept_plain += g_plain.CountValid();
+    kept_two += g_two.CountValid();
+    kept_strict += g_strict.CountValid();
+  }
+  std::cout << "geometric pixels kept: " << kept_plain << " (defaults), " << kept_two
+            << " (filter_min_num_consistent 2), " << kept_strict << " (filter_geom_consistency_max_cost 0.1)"
+            << std::endl;
+  EXPECT_GT(kept_two, kept_plain / 4);
+  EXPECT_LT(kept_two, kept_plain);
+  EXPECT_LT(kept_strict, kept_plain);
+}
+
+TEST_F(PatchMatchStereoTest, GpuIndexMeansCudaK) {
+  if (torch::cuda::is_available()) GTEST_SKIP() << "this LibTorch has CUDA: the error cannot be seen here";
+  const std::string ws = MakeWorkspace("gpu");
+  PatchMatchStereoOptions options = Options(ws);
+  options.colmap.gpu_index = "0";
+  ExpectError(options, "device 'cuda:0' requested, but CUDA is not available");
+  options.colmap.gpu_index = "1,0";
+  ExpectError(options, "device 'cuda:1' requested, but CUDA is not available");
+}
+
+// A workspace image whose file is gone: an error naming it, or with allow_missing_files a skipped image that
+// is no reference and no source.
+TEST_F(PatchMatchStereoTest, AllowMissingFilesSkipsImagesWithoutAFile) {
+  const std::string ws = MakeWorkspace("missing");
+  const colmap::Reconstruction model = colmap::ReadSparseModel(ws + "/sparse");
+  const std::string gone = model.images[2].name;
+  fs::remove(ws + "/images/" + gone);
+  PatchMatchStereoOptions options = Options(ws);
+  options.max_image_size = 64;
+  ExpectError(options, ws + "/images/" + gone + ": image file missing");
+  EXPECT_FALSE(fs::exists(ws + "/stereo/fusion.cfg"));
+  options.colmap.allow_missing_files = true;
+  const PatchMatchStereoSummary summary = RunPatchMatchStereo(options);
+  EXPECT_EQ(summary.num_images, 5);
+  ASSERT_EQ(summary.skipped.size(), 1u);
+  EXPECT_THAT(summary.skipped[0], ::testing::StartsWith(gone + ": image file "));
+  const std::vector<std::string> names = colmap::ReadFusionConfig(ws + "/stereo/fusion.cfg");
+  EXPECT_EQ(names.size(), 5u);
+  EXPECT_EQ(std::count(names.begin(), names.end(), gone), 0);
+  EXPECT_FALSE(fs::exists(colmap::MapPath(ws, gone, colmap::MapKind::kDepth, "photometric")));
+}
+
+// --config_path: that file's references and sources instead of WORKSPACE/stereo/patch-match.cfg, which is
+// neither read nor written.
+TEST_F(PatchMatchStereoTest, ConfigPathIsReadInsteadOfTheWorkspacesFile) {
+  const std::string ws = MakeWorkspace("config");
+  const colmap::Reconstruction model = colmap::ReadSparseModel(ws + "/sparse");
+  std::vector<colmap::PatchMatchEntry> entries(2);
+  entries[0].ref_image = model.images[1].name;
+  entries[0].src_images = {model.images[0].name, model.images[2].name};
+  entries[1].ref_image = model.images[4].name;
+  entries[1].kind = colmap::PatchMatchEntry::Kind::kAuto;
+  entries[1].auto_count = 2;
+  const std::string config = dir_->path() + "/my-patch-match.cfg";
+  colmap::WritePatchMatchConfig(config, entries);
+  const std::string before = ReadFile(config);
+  PatchMatchStereoOptions options = Options(ws);
+  options.max_image_size = 64;
+  options.colmap.config_path = config;
+  const PatchMatchStereoSummary summary = RunPatchMatchStereo(options);
+  EXPECT_EQ(summary.num_images, 2);
+  EXPECT_EQ(colmap::ReadFusionConfig(ws + "/stereo/fusion.cfg"),
+            (std::vector<std::string>{model.images[1].name, model.images[4].name}));
+  EXPECT_FALSE(fs::exists(ws + "/stereo/patch-match.cfg"));
+  EXPECT_EQ(ReadFile(config), before);
+  options.colmap.config_path = dir_->path() + "/none.cfg";
+  ExpectError(options, "none.cfg: the --config_path file does not exist");
+}
+
+// --PatchMatchStereo.write_consistency_graph: COLMAP's graph of every reference, whose images are the model's
+// indices (file order) of the sources each pixel agreed with: a pixel kept by the filter has one, a filtered
+// one none. With an image dropped (allow_missing_files) the indices stay the model's.
+TEST_F(PatchMatchStereoTest, ConsistencyGraphsNameTheAgreeingSourcesByModelIndex) {
+  const std::string ws = MakeWorkspaceWithExactDepth("graph");
+  const colmap::Reconstruction model = colmap::ReadSparseModel(ws + "/sparse");
+  fs::remove(ws + "/images/" + model.images[0].name);
+  PatchMatchStereoOptions options = Options(ws);
+  options.colmap.allow_missing_files = true;
+  options.colmap.write_consistency_graph = true;
+  RunPatchMatchStereo(options);
+  const std::vector<colmap::PatchMatchEntry> config = colmap::ReadPatchMatchConfig(ws + "/stereo/patch-match.cfg");
+  const std::vector<std::string> names = colmap::ReadFusionConfig(ws + "/stereo/fusion.cfg");
+  ASSERT_EQ(names.size(), 5u);
+  size_t records = 0;
+  std::set<int> seen;
+  for (const std::string& name : names) {
+    // The sources: the first two listed for it that still have an image file.
+    std::set<int> sources;
+    for (const colmap::PatchMatchEntry& entry : config) {
+      if (entry.ref_image != name) continue;
+      for (const std::string& src : entry.src_images) {
+        if (src != model.images[0].name && sources.size() < 2) sources.insert(model.FindImageByName(src));
+      }
+    }
+    const colmap::ConsistencyGraph graph = colmap::ReadConsistencyGraph(ws + "/stereo/consistency_graphs/" + name + ".geometric.bin");
+    const DepthMap geometric = colmap::ReadDepthMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "geometric"));
+    ASSERT_EQ(graph.width(), geometric.width());
+    ASSERT_EQ(graph.height(), geometric.height());
+    // The records, walked once: (row, col) -> images.
+    std::map<std::pair<int, int>, std::vector<int>> pixels;
+    const std::vector<int32_t>& data = graph.data();
+    for (size_t i = 0; i < data.size(); i += 3 + data[i + 2]) {
+      pixels[{data[i + 1], data[i]}].assign(data.begin() + i + 3, data.begin() + i + 3 + data[i + 2]);
+    }
+    ASSERT_EQ(pixels.size(), graph.NumPixels());
+    if (!pixels.empty()) {
+      EXPECT_EQ(graph.ImagesAt(pixels.begin()->first.first, pixels.begin()->first.second), pixels.begin()->second);
+    }
+    for (int row = 0; row < graph.height(); ++row) {
+      for (int col = 0; col < graph.width(); ++col) {
+        const auto it = pixels.find({row, col});
+        ASSERT_EQ(it != pixels.end(), geometric.at(row, col) > 0) << name << " row " << row << " col " << col;
+        if (it == pixels.end()) continue;
+        for (const int image : it->second) {
+          ASSERT_EQ(sources.count(image), 1u) << name << ": image " << image;
+          seen.insert(image);
+        }
+      }
+    }
+    records += graph.NumPixels();
+  }
+  EXPECT_GT(records, 0u);
+  EXPECT_EQ(seen.count(0), 0u);
+  EXPECT_GT(seen.size(), 2u);
+}
+
+// --mask_path: masked pixels (here the left half, masks at the images' size, maps at 80x60) have no depth and no
+// confidence in either pass; a missing mask is an error, or with allow_missing_files an unmasked image.
+TEST_F(PatchMatchStereoTest, MaskedPixelsNeverBecomeDepth) {
+  const std::string ws = MakeWorkspace("masks");
+  const std::string masks = dir_->path() + "/masks";
+  const colmap::Reconstruction model = colmap::ReadSparseModel(ws + "/sparse");
+  for (const colmap::Image& image : model.images) {
+    Mask mask(160, 120, 255);
+    for (int r = 0; r < 120; ++r)
+      for (int c = 0; c < 80; ++c) mask.at(r, c) = 0;
+    fs::create_directories(fs::path(masks + "/" + image.name).parent_path());
+    colmap::WriteMask(masks + "/" + image.name + ".png", mask);
+  }
+  PatchMatchStereoOptions options = Options(ws);
+  options.max_image_size = 80;
+  options.mask_path = masks;
+  options.colmap.filter = false;  // the geometric depth is then all of what the mask leaves
+  RunPatchMatchStereo(options);
+  for (const std::string& name : colmap::ReadFusionConfig(ws + "/stereo/fusion.cfg")) {
+    for (const std::string& path : {colmap::MapPath(ws, name, colmap::MapKind::kDepth, "photometric"),
+                                    colmap::MapPath(ws, name, colmap::MapKind::kDepth, "geometric"),
+                                    ws + "/stereo/confidence_maps/" + name + ".bin"}) {
+      const DepthMap map = colmap::ReadDepthMap(path);
+      ASSERT_EQ(map.width(), 80);
+      for (int r = 0; r < 60; ++r) {
+        for (int c = 0; c < 80; ++c) {
+          if (c < 40) {
+            ASSERT_EQ(map.at(r, c), 0.0f) << path << " row " << r << " col " << c;
+          } else {
+            ASSERT_GT(map.at(r, c), 0.0f) << path << " row " << r << " col " << c;
+          }
+        }
+      }
+    }
+  }
+  const std::string first = model.images[0].name;
+  fs::remove(masks + "/" + first + ".png");
+  options.overwrite = true;
+  ExpectError(options, masks + "/" + first + ".png: mask file missing for image '" + first + "'");
+  options.colmap.allow_missing_files = true;
+  const PatchMatchStereoSummary summary = RunPatchMatchStereo(options);
+  EXPECT_THAT(summary.warnings, ::testing::Contains(::testing::HasSubstr(first + ": no mask")));
+  const DepthMap unmasked = colmap::ReadDepthMap(colmap::MapPath(ws, first, colmap::MapKind::kDepth, "photometric"));
+  EXPECT_EQ(unmasked.CountValid(), unmasked.NumPixels());
+}
+
+// COLMAP's scripts, run with `mvs2` in place of `colmap` and nothing else changed.
+//
+// The dense part of what COLMAP 3.8's image_undistorter writes into run-colmap-geometric.sh, character for
+// character (the meshers that follow are COLMAP's own; the test checks that the real undistorter writes this).
+constexpr char kUndistorterScript[] = R"(# You must set $COLMAP_EXE_PATH to 
+# the directory containing the COLMAP executables.
+$COLMAP_EXE_PATH/colmap patch_match_stereo \
+  --workspace_path . \
+  --workspace_format COLMAP \
+  --PatchMatchStereo.max_image_size 2000 \
+  --PatchMatchStereo.geom_consistency true
+$COLMAP_EXE_PATH/colmap stereo_fusion \
+  --workspace_path . \
+  --workspace_format COLMAP \
+  --input_type geometric \
+  --output_path ./fused.ply
+)";
+
+// The dense steps of COLMAP's command-line tutorial (doc/cli.rst).
+constexpr char kTutorialScript[] = R"(colmap patch_match_stereo \
+    --workspace_path $DATASET_PATH/dense \
+    --workspace_format COLMAP \
+    --PatchMatchStereo.geom_consistency true
+
+colmap stereo_fusion \
+    --workspace_path $DATASET_PATH/dense \
+    --workspace_format COLMAP \
+    --input_type geometric \
+    --output_path $DATASET_PATH/dense/fused.ply
+)";
+
+// Every PatchMatchStereo option at COLMAP 3.8's default (src/mvs/patch_match.h), as scripts written from the
+// GUI's settings pass them; booleans as 1/0.
+constexpr char kEveryOptionScript[] = R"(colmap patch_match_stereo \
+  --workspace_path $DATASET_PATH/dense \
+  --workspace_format COLMAP \
+  --PatchMatchStereo.max_image_size -1 \
+  --PatchMatchStereo.gpu_index -1 \
+  --PatchMatchStereo.depth_min -1 \
+  --PatchMatchStereo.depth_max -1 \
+  --PatchMatchStereo.window_radius 5 \
+  --PatchMatchStereo.window_step 1 \
+  --PatchMatchStereo.sigma_spatial -1 \
+  --PatchMatchStereo.sigma_color 0.2 \
+  --PatchMatchStereo.num_samples 15 \
+  --PatchMatchStereo.ncc_sigma 0.6 \
+  --PatchMatchStereo.min_triangulation_angle 1 \
+  --PatchMatchStereo.incident_angle_sigma 0.9 \
+  --PatchMatchStereo.num_iterations 5 \
+  --PatchMatchStereo.geom_consistency 1 \
+  --PatchMatchStereo.geom_consistency_regularizer 0.3 \
+  --PatchMatchStereo.geom_consistency_max_cost 3 \
+  --PatchMatchStereo.filter 1 \
+  --PatchMatchStereo.filter_min_ncc 0.1 \
+  --PatchMatchStereo.filter_min_triangulation_angle 3 \
+  --PatchMatchStereo.filter_min_num_consistent 2 \
+  --PatchMatchStereo.filter_geom_consistency_max_cost 1 \
+  --PatchMatchStereo.cache_size 32 \
+  --PatchMatchStereo.allow_missing_files 0 \
+  --PatchMatchStereo.write_consistency_graph 0
+)";
+
+// COLMAP's patch-match parameters, which the network has no use for: one warning each when given.
+const std::vector<std::string> kIgnoredOptions = {
+    "window_radius",        "window_step",    "sigma_spatial",
+    "sigma_color",          "num_samples",    "ncc_sigma",
+    "min_triangulation_angle", "incident_angle_sigma", "num_iterations",
+    "geom_consistency_regularizer", "geom_consistency_max_cost", "filter_min_ncc"};
+
+std::string WithMvs2(std::string script) {
+  for (size_t at = script.find("colmap "); at != std::string::npos; at = script.find("colmap ", at)) {
+    script.replace(at, 7, "mvs2 ");
+  }
+  return script;
+}
+
+std::vector<std::string> WarningLines(const std::string& output) {
+  std::vector<std::string> lines;
+  std::istringstream in(output);
+  for (std::string line; std::getline(in, line);) {
+    if (line.find("warning") != std::string::npos) lines.push_back(line);
+  }
+  return lines;
+}
+
+// Runs `script` (mvs2 for colmap) in `cwd` with DATASET_PATH and COLMAP_EXE_PATH set and the test checkpoint as
+// the default weights.
+test::CommandResult RunScript(const std::string& script, const std::string& cwd, const std::string& dataset,
+                              const std::string& weights) {
+  const std::string path = cwd + "/script.sh";
+  WriteTextFileAtomic(path, WithMvs2(script));
+  const std::string bin = fs::path(test::BuildPath("pipelines/mvs2")).parent_path().string();
+  return test::RunCommand("cd " + cwd + " && PATH=" + bin + ":$PATH COLMAP_EXE_PATH=" + bin + " DATASET_PATH=" +
+                          dataset + " MVS2_WEIGHTS=" + weights + " sh -e script.sh");
+}
+
+void ExpectEveryMap(const std::string& ws, int width) {
+  const std::vector<std::string> names = colmap::ReadFusionConfig(ws + "/stereo/fusion.cfg");
+  EXPECT_EQ(names.size(), 6u);
+  for (const std::string& name : names) {
+    for (const char* type : {"photometric", "geometric"}) {
+      EXPECT_EQ(colmap::ReadDepthMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, type)).width(), width)
+          << name << " " << type;
+      EXPECT_TRUE(fs::exists(colmap::MapPath(ws, name, colmap::MapKind::kNormal, type))) << name << " " << type;
+    }
+  }
+}
+
+TEST_F(PatchMatchStereoTest, UndistortersScriptRunsWithMvs2) {
+  // A workspace exactly as colmap image_undistorter leaves it, its script included.
+  const std::string ws = dir_->path() + "/undistorted";
+  const auto undistort = test::RunCommand("QT_QPA_PLATFORM=offscreen colmap image_undistorter --image_path " +
+                                          SynthDir() + "/images --input_path " + SynthDir() + "/sparse --output_path " +
+                                          ws);
+  ASSERT_EQ(undistort.exit_code, 0) << undistort.output;
+  const std::string written = ReadFile(ws + "/run-colmap-geometric.sh");
+  ASSERT_EQ(written.substr(0, std::string(kUndistorterScript).size()), kUndistorterScript) << written;
+  const auto run = RunScript(kUndistorterScript, ws, ws, Checkpoint());
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  ExpectEveryMap(ws, 160);
+  EXPECT_TRUE(fs::exists(ws + "/fused.ply")) << run.output;
+  EXPECT_THAT(WarningLines(run.output), ::testing::IsEmpty()) << run.output;
+}
+
+TEST_F(PatchMatchStereoTest, TutorialAndEveryOptionAtColmapsDefaultsRunWithMvs2) {
+  const std::string dataset = dir_->path() + "/tutorial";
+  const std::string ws = MakeWorkspace("tutorial/dense");
+  const auto tutorial = RunScript(kTutorialScript, dataset, dataset, Checkpoint());
+  ASSERT_EQ(tutorial.exit_code, 0) << tutorial.output;
+  ExpectEveryMap(ws, 160);
+  EXPECT_TRUE(fs::exists(ws + "/fused.ply"));
+  EXPECT_THAT(WarningLines(tutorial.output), ::testing::IsEmpty()) << tutorial.output;
+
+  // Every option: the honoured ones at their defaults change nothing worth a word, each ignored one warns once.
+  fs::remove_all(ws + "/stereo");
+  const auto every = RunScript(kEveryOptionScript, dataset, dataset, Checkpoint());
+  ASSERT_EQ(every.exit_code, 0) << every.output;
+  ExpectEveryMap(ws, 160);
+  const std::vector<std::string> warnings = WarningLines(every.output);
+  EXPECT_EQ(warnings.size(), kIgnoredOptions.size()) << every.output;
+  for (const std::string& option : kIgnoredOptions) {
+    const std::string line = "patch_match_stereo: warning: --PatchMatchStereo." + option +
+                             " does not apply to the network (COLMAP's patch-match parameter), ignored";
+    EXPECT_EQ(std::count(warnings.begin(), warnings.end(), line), 1) << line << "\n" << every.output;
+  }
+}
+
+// --project_path: the .ini COLMAP itself writes (project_generator: every section of every command), with
+// write_consistency_graph switched on in it; the command line's max_image_size wins over the file's.
+TEST_F(PatchMatchStereoTest, ColmapProjectFileIsReadAndTheCommandLineWins) {
+  const std::string ws = MakeWorkspace("project");
+  const std::string ini = dir_->path() + "/project.ini";
+  const auto generate = test::RunCommand("QT_QPA_PLATFORM=offscreen colmap project_generator --output_path " + ini);
+  ASSERT_EQ(generate.exit_code, 0) << generate.output;
+  std::string text = ReadFile(ini);
+  ASSERT_NE(text.find("[PatchMatchStereo]"), std::string::npos) << text;
+  const size_t at = text.find("write_consistency_graph=false");
+  ASSERT_NE(at, std::string::npos) << text;
+  text.replace(at, 29, "write_consistency_graph=true");
+  WriteTextFileAtomic(ini, text);
+  const std::string mvs2 = test::BuildPath("pipelines/mvs2");
+  const auto run = test::RunCommand(mvs2 + " patch_match_stereo --project_path " + ini + " --workspace_path " + ws +
+                                    " --weights " + Checkpoint() + " --PatchMatchStereo.max_image_size 64");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  ExpectEveryMap(ws, 64);
+  for (const std::string& name : colmap::ReadFusionConfig(ws + "/stereo/fusion.cfg")) {
+    EXPECT_EQ(colmap::ReadConsistencyGraph(ws + "/stereo/consistency_graphs/" + name + ".geometric.bin").width(), 64);
+  }
+  EXPECT_NE(run.output.find("options of other COLMAP commands ignored"), std::string::npos) << run.output;
+  const std::vector<std::string> warnings = WarningLines(run.output);
+  EXPECT_EQ(warnings.size(), kIgnoredOptions.size()) << run.output;
+  for (const std::string& option : kIgnoredOptions) {
+    EXPECT_EQ(std::count_if(warnings.begin(), warnings.end(),
+                            [&](const std::string& line) {
+                              return line.find("--PatchMatchStereo." + option + " does not apply") != std::string::npos;
+                            }),
+              1)
+        << option << "\n" << run.output;
+  }
+}
+
+// What is not an option of COLMAP's patch_match_stereo still fails, with boost's one line, on the command line
+// and in the project file; PMVS workspaces are refused with one line.
+TEST_F(PatchMatchStereoTest, UnknownOptionsAndPmvsFailWithOneLine) {
+  const std::string ws = MakeWorkspace("unknown");
+  const std::string mvs2 = test::BuildPath("pipelines/mvs2") + " patch_match_stereo --workspace_path " + ws +
+                           " --weights " + Checkpoint();
+  const auto one_line = [](const test::CommandResult& r, const std::string& part) {
+    EXPECT_NE(r.exit_code, 0) << r.output;
+    EXPECT_NE(r.output.find(part), std::string::npos) << r.output;
+    std::string trimmed = r.output;
+    while (!trimmed.empty() && trimmed.back() == '\n') trimmed.pop_back();
+    EXPECT_EQ(std::count(trimmed.begin(), trimmed.end(), '\n'), 0) << r.output;
+  };
+  one_line(test::RunCommand(mvs2 + " --PatchMatchStereo.no_such 1"), "unrecognised option '--PatchMatchStereo.no_such'");
+  const std::string ini = dir_->path() + "/unknown.ini";
+  WriteTextFileAtomic(ini, "log_level=2\n[PatchMatchStereo]\nwindow_radius=5\nno_such=1\n");
+  one_line(test::RunCommand(mvs2 + " --project_path " + ini), "unrecognised option 'PatchMatchStereo.no_such'");
+  one_line(test::RunCommand(mvs2 + " --PatchMatchStereo.filter maybe"), "PatchMatchStereo.filter");
+  one_line(test::RunCommand(mvs2 + " --workspace_format PMVS --pmvs_option_name option-all"),
+           "only --workspace_format COLMAP is supported, got 'PMVS'");
 }
 
 TEST_F(PatchMatchStereoTest, BadInputGivesOneClearLine) {
