@@ -42,9 +42,11 @@ void Pipeline::RunDepthStage(StageRecord* record) {
   pms.num_threads = options_.num_threads;
   pms.memory_budget_gb = options_.memory_budget_gb;
   pms.adapt_iters = options_.adapt_iters;
+  pms.mask_path = MasksDir();  // masked pixels never get depth
   pms.verbose = options_.verbose;
   const PatchMatchStereoSummary result = RunPatchMatchStereo(pms);
   for (const std::string& skipped : result.skipped) Note("no depth map for " + skipped);
+  for (const std::string& warning : result.warnings) Note("depth: " + warning);
   record->results["depth_maps"] = std::to_string(result.num_images);
   record->results["detail"] = std::to_string(result.num_images) + " depth maps" +
                               (result.num_resumed > 0 ? " (" + std::to_string(result.num_resumed) + " resumed)" : "");
@@ -58,11 +60,21 @@ void Pipeline::RunFusionStage(StageRecord* record) {
   fusion.input_type = "geometric";
   fusion.fusion = settings_.preset.fusion;
   fusion.filters = settings_.preset.filters;
+  fusion.mask_path = MasksDir();
+  if (!settings_.bbox.isEmpty()) {
+    // As COLMAP's --bbox_path: the box goes to the fusion as a file, kept beside the records.
+    const Eigen::AlignedBox3d& b = settings_.bbox;
+    fusion.bbox_path = (fs::path(out_) / ".mvs2" / "bbox.txt").string();
+    WriteTextFileAtomic(fusion.bbox_path, FormatExact(b.min().x()) + " " + FormatExact(b.min().y()) + " " +
+                                              FormatExact(b.min().z()) + "\n" + FormatExact(b.max().x()) + " " +
+                                              FormatExact(b.max().y()) + " " + FormatExact(b.max().z()) + "\n");
+  }
   const StereoFusionSummary result = RunStereoFusion(fusion);
   if (result.num_points == 0) Note("the fusion kept no points: the depth maps do not agree across views");
   record->results["points"] = std::to_string(result.num_points);
   record->results["detail"] = std::to_string(result.num_points) + " points from " + std::to_string(result.num_images) +
-                              " depth maps";
+                              " depth maps" + (settings_.bbox.isEmpty() ? "" : " inside the box") +
+                              (options_.mask_path.empty() ? "" : ", masked");
   summary_.num_points = result.num_points;
 }
 
@@ -98,6 +110,20 @@ void Pipeline::RunReportStage(StageRecord* record) {
   input.num_input_images = static_cast<int>(images_.size());
   input.dropped_images = summary_.dropped_images;
   input.warnings = summary_.notes;
+  if (!options_.mask_path.empty()) {
+    input.settings.push_back({"masks", options_.mask_path + ": " + std::to_string(summary_.num_masks) + " of " +
+                                           std::to_string(summary_.registered_images.size()) +
+                                           " registered photos (undistorted into stereo/masks)"});
+  }
+  if (!settings_.bbox.isEmpty()) {
+    const Eigen::AlignedBox3d& b = settings_.bbox;
+    input.settings.push_back({"bounding box", "(" + FormatExact(b.min().x()) + ", " + FormatExact(b.min().y()) + ", " +
+                                                  FormatExact(b.min().z()) + ") to (" + FormatExact(b.max().x()) +
+                                                  ", " + FormatExact(b.max().y()) + ", " + FormatExact(b.max().z()) +
+                                                  "), " + (options_.align_to.empty() ? "the model's frame" :
+                                                           "the frame of --align_to")});
+    input.bbox = b;
+  }
   for (const StageResult& stage : summary_.stages) {
     input.stages.push_back({stage.name, stage.ran ? "ran" : "skipped (done before)", stage.seconds, stage.detail});
   }

@@ -11,6 +11,7 @@
 
 #include "colmap_plugin/alignment.h"
 #include "colmap_plugin/colmap_runner.h"
+#include "colmap_plugin/dense_io.h"
 #include "colmap_plugin/image_codecs.h"
 #include "colmap_plugin/sparse_model.h"
 #include "core/error.h"
@@ -125,6 +126,10 @@ colmap::SfmOptions Pipeline::SfmSettings() {
   sfm.matcher = options_.matcher;
   sfm.max_image_size = settings_.preset.max_image_size;
   sfm.num_threads = options_.num_threads;
+  if (!options_.mask_path.empty()) {
+    // Features in masked-out pixels are not extracted (COLMAP's own convention: MASK_PATH/NAME.png).
+    sfm.extra_args["feature_extractor"] = {"--ImageReader.mask_path", fs::absolute(options_.mask_path).string()};
+  }
   if (!options_.verbose) sfm.progress.stream = &null_;
   return sfm;
 }
@@ -161,6 +166,7 @@ void Pipeline::RunSfmStage(StageRecord* record) {
   record->results["dropped"] = JoinStrings(result.dropped_images, "\t");
   record->results["detail"] = std::to_string(registered) + " of " + std::to_string(result.input_images.size()) +
                               " images registered";
+  UndistortMasks(result.model_path, record);
   RestoreRegistration(*record);
 }
 
@@ -213,12 +219,83 @@ void Pipeline::RunUndistortStage(StageRecord* record) {
   record->results["dropped"] = JoinStrings(dropped, "\t");
   record->results["detail"] =
       std::to_string(registered.size()) + " images of the given model undistorted" + triangulated_note;
+  UndistortMasks(undistort_from, record);
   RestoreRegistration(*record);
+}
+
+void Pipeline::UndistortMasks(const std::string& model_path, StageRecord* record) {
+  if (options_.mask_path.empty()) return;
+  // colmap image_undistorter maps the masks exactly as it mapped the photos (any camera model, the same
+  // max_image_size) when it reads them as the images of a copy of the model renamed NAME -> NAME.png, which is
+  // where COLMAP's masks are. Photos without a mask get a blank (all-kept) one of their size.
+  colmap::Reconstruction model = colmap::ReadSparseModel(model_path);
+  const fs::path work = fs::path(out_) / ".mvs2" / "masks";
+  RemoveAll(work);
+  const fs::path input = work / "input", renamed = work / "model", undistorted = work / "undistorted";
+  std::vector<std::string> missing;
+  Progress progress("reading masks", model.images.size());
+  for (colmap::Image& image : model.images) {
+    const fs::path mask = fs::path(options_.mask_path) / (image.name + ".png");
+    const Camera& camera = model.cameras.at(image.camera_id);
+    const fs::path copy = input / (image.name + ".png");
+    CreateDirectories(copy.parent_path().string());
+    if (fs::is_regular_file(mask)) {
+      const Mask m = colmap::ReadMask(mask.string());
+      MVS2_CHECK(m.width() == camera.width() && m.height() == camera.height(),
+                 mask.string() << ": the mask is " << m.width() << "x" << m.height() << ", but the photo "
+                               << image.name << " is " << camera.width() << "x" << camera.height());
+      fs::copy_file(mask, copy);
+    } else {
+      missing.push_back(image.name);
+      Mask blank;
+      blank.Resize(camera.width(), camera.height(), 255);
+      colmap::WriteMask(copy.string(), blank);
+    }
+    image.name += ".png";
+    progress.Step(image.name);
+  }
+  progress.Finish();
+  CreateDirectories(renamed.string());
+  colmap::WriteSparseModel(model, renamed.string(), colmap::ModelFormat::kBinary);
+  const std::string log_path = (fs::path(out_) / ".mvs2" / "logs" / "mask_undistorter.log").string();
+  try {
+    colmap::RunColmapStep(settings_.colmap, "image_undistorter",
+                          {"--log_to_stderr", "1", "--image_path", input.string(), "--input_path", renamed.string(),
+                           "--output_path", undistorted.string(), "--output_type", "COLMAP", "--max_image_size",
+                           std::to_string(settings_.preset.max_image_size)},
+                          log_path);
+  } catch (const Error& e) {
+    throw Error("undistorting the masks: " + FirstLine(e.what()));
+  }
+  // Interpolation blurs the edges: a pixel is kept where at least half of it was.
+  const fs::path target = MasksDir();
+  RemoveAll(target);
+  for (const colmap::Image& image : model.images) {
+    const std::string name = image.name.substr(0, image.name.size() - 4);
+    const fs::path from = undistorted / "images" / image.name;
+    MVS2_CHECK(fs::is_regular_file(from), "colmap image_undistorter wrote no undistorted mask for " << name
+                                                                                              << " (log: " << log_path << ")");
+    Mask mask = colmap::ReadMask(from.string());
+    for (uint8_t& v : mask.data()) v = v >= 128 ? 255 : 0;
+    const fs::path to = target / (name + ".png");
+    CreateDirectories(to.parent_path().string());
+    colmap::WriteMask(to.string(), mask);
+  }
+  RemoveAll(work);
+  if (!missing.empty()) {
+    Note(std::to_string(missing.size()) + " of " + std::to_string(model.images.size()) + " photos have no mask in " +
+         options_.mask_path + " and are used whole: " + JoinStrings(missing, ", ", 8));
+  }
+  record->results["masks"] = std::to_string(model.images.size() - missing.size());
+  record->results["masks_missing"] = JoinStrings(missing, "\t");
+  record->results["detail"] += ", " + std::to_string(model.images.size() - missing.size()) + " masks";
 }
 
 void Pipeline::RestoreRegistration(const StageRecord& record) {
   summary_.registered_images = SplitString(record.results.at("registered"), '\t');
   summary_.dropped_images = SplitString(record.results.at("dropped"), '\t');
+  const auto masks = record.results.find("masks");
+  summary_.num_masks = masks == record.results.end() ? 0 : std::atoi(masks->second.c_str());
   if (!summary_.dropped_images.empty()) {
     Note("SfM could not register " + std::to_string(summary_.dropped_images.size()) + " image(s), left out: " +
          JoinStrings(summary_.dropped_images, ", ", 20));

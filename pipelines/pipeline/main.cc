@@ -1,4 +1,6 @@
 // `mvs2-pipeline IMAGES OUT [options]`: photos in, a COLMAP dense workspace with fused.ply and report.html out.
+#include <array>
+#include <cstdlib>
 #include <exception>
 #include <iostream>
 #include <optional>
@@ -63,6 +65,10 @@ int main(int argc, char** argv) {
     ("sparse", po::value(&options.sparse_path), "existing COLMAP model of these photos: skip SfM")
     ("align_to", po::value(&options.align_to),
      "reference model of the same images: move the result into its frame (similarity of camera centres)")
+    ("mask_path", po::value(&options.mask_path),
+     "masks of the photos as COLMAP names them, MASK_PATH/NAME.png (zero = not the scene): SfM, depth and fusion skip those pixels")
+    ("bbox_path", po::value(&options.bbox_path), "crop the cloud to the box in this file: min_x min_y min_z max_x max_y max_z")
+    ("bbox", po::value<std::string>(), "crop the cloud to this box: x0,y0,z0,x1,y1,z1 (the model's frame, or --align_to's)")
     ("colmap_path", po::value(&options.colmap_binary)->default_value(options.colmap_binary), "the colmap executable")
     ("overwrite", po::bool_switch(&options.overwrite), "replace a reconstruction of other photos in OUT")
     ("stop_after", po::value(&options.stop_after), "stop after this stage: check, sfm, align, depth, fusion, mesh, report")
@@ -95,6 +101,19 @@ int main(int argc, char** argv) {
   SetIfGiven(vm, "min_num_pixels", &options.min_num_pixels);
   SetIfGiven(vm, "min_free_space_gb", &options.min_free_space_gb);
   if (single_camera != 0 && single_camera != 1) return Fail("--single_camera must be 0 or 1", 2);
+  if (vm.count("bbox")) {
+    const std::string text = vm["bbox"].as<std::string>();
+    const std::vector<std::string> parts = mvs2::SplitString(text, ',');
+    std::array<double, 6> box{};
+    bool ok = parts.size() == 6;
+    for (size_t k = 0; ok && k < 6; ++k) {
+      char* end = nullptr;
+      box[k] = std::strtod(parts[k].c_str(), &end);
+      ok = !parts[k].empty() && end != nullptr && *end == '\0';
+    }
+    if (!ok) return Fail("--bbox '" + text + "': expected six numbers x0,y0,z0,x1,y1,z1", 2);
+    options.bbox = box;
+  }
   options.single_camera = single_camera == 1;
   options.verbose = vm.count("quiet") == 0;
   try {

@@ -16,6 +16,7 @@
 // the fingerprint of the photos; an OUT made from other photos is refused unless `overwrite`.
 #pragma once
 
+#include <array>
 #include <optional>
 #include <string>
 #include <vector>
@@ -61,6 +62,17 @@ struct PipelineOptions {
   // the reference's, before depth, so fused.ply is in that frame. Empty = the SfM frame.
   std::string align_to;
 
+  // Masks of the photos, named as COLMAP names them: MASK_PATH/NAME.png for the photo NAME (sub-folders
+  // included); zero pixels are not part of the scene. SfM ignores features there (colmap's
+  // --ImageReader.mask_path), the masks are undistorted with the photos into OUT/stereo/masks/NAME.png, the
+  // network's depth is cleared where they are zero, and fusion skips those pixels. A photo without a mask is
+  // used whole, and a note says which. Empty = no masks.
+  std::string mask_path;
+  // A box that crops the fused cloud, in the frame of the result (the model's, or --align_to's): a file with
+  // "min_x min_y min_z max_x max_y max_z" as COLMAP's --bbox_path, or the six numbers. At most one of the two.
+  std::string bbox_path;
+  std::optional<std::array<double, 6>> bbox;
+
   // Start over in an OUT that holds another reconstruction (its stage records and outputs are removed).
   bool overwrite = false;
   // Stop after this stage ("" = run all): check, sfm/undistort, depth, fusion, mesh, report.
@@ -86,6 +98,7 @@ struct PipelineSummary {
   std::vector<std::string> registered_images;
   std::vector<std::string> dropped_images;  // not registered by SfM
   std::vector<std::string> notes;           // warnings and notes, also in the report
+  int num_masks = 0;                        // registered photos with a mask (--mask_path)
   int num_depth_maps = 0;
   size_t num_points = 0;
   double seconds = 0.0;

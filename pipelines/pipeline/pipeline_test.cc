@@ -7,6 +7,9 @@
 #include <fstream>
 #include <random>
 #include <regex>
+#include <sstream>
+
+#include <Eigen/Geometry>
 
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
@@ -125,6 +128,13 @@ class PipelineTest : public ::testing::Test {
   static test::CommandResult FromSparse(const std::string& images, const std::string& out,
                                         const std::string& extra = "") {
     return Pipeline(images, out, "--sparse " + Quote(Scene("sparse")) + " " + extra);
+  }
+
+  // FromSparse with the shipped weights (models/mvs2_default.pt) and two agreeing views, for the tests that
+  // need a cloud to look at: the tiny untrained network fuses only a handful of points.
+  static test::CommandResult FromSparseTrained(const std::string& out, const std::string& extra) {
+    return Pipeline(Scene("images"), out, "--sparse " + Quote(Scene("sparse")) + " --min_num_pixels 2 " + extra, "",
+                    "");
   }
 
   // A failed run: non-zero exit and exactly one error line, the last one, containing `what`.
@@ -415,15 +425,197 @@ TEST_F(PipelineTest, ExamplesRun) {
   EXPECT_TRUE(fs::is_regular_file(tmp / "project/dense/fused.ply"));
 }
 
+// A mask per photo whose left `masked_columns` columns are zero (and the rest 255).
+void WriteLeftMask(const std::string& path, int width, int height, int masked_columns) {
+  Mask mask(width, height, 255);
+  for (int r = 0; r < height; ++r)
+    for (int c = 0; c < masked_columns; ++c) mask.at(r, c) = 0;
+  colmap::WriteMask(path, mask);
+}
+
+// --mask_path: the masks are undistorted into the workspace, masked pixels get no depth, no fused point comes
+// from them, a photo without a mask is used whole (with a note), and a changed mask reruns from the
+// undistortion on.
+TEST_F(PipelineTest, MasksKeepTheirPixelsOutOfDepthAndFusion) {
+  test::TempDir tmp;
+  const std::string masks = tmp / "masks", out = tmp / "out";
+  fs::create_directories(masks);
+  const int masked = 60;  // of 160 columns
+  for (int k = 1; k <= 5; ++k) WriteLeftMask(masks + "/000" + std::to_string(k) + ".png.png", 160, 120, masked);
+  const test::CommandResult run = FromSparseTrained(out, "--mask_path " + Quote(masks));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find("1 of 6 photos have no mask in " + masks + " and are used whole: 0006.png"),
+            std::string::npos) << run.output;
+  const colmap::Reconstruction model = colmap::ReadSparseModel(out + "/sparse");
+  for (const colmap::Image& image : model.images) {
+    const Mask mask = colmap::ReadMask(out + "/stereo/masks/" + image.name + ".png");
+    ASSERT_EQ(mask.width(), 160) << image.name;
+    ASSERT_EQ(mask.height(), 120) << image.name;
+    const bool has_mask = image.name != "0006.png";
+    EXPECT_EQ(mask.at(60, 10), has_mask ? 0 : 255) << image.name;
+    EXPECT_EQ(mask.at(60, 150), 255) << image.name;
+    for (const char* type : {"photometric", "geometric"}) {
+      const DepthMap depth = colmap::ReadDepthMap(colmap::MapPath(out, image.name, colmap::MapKind::kDepth, type));
+      int masked_with_depth = 0, kept_with_depth = 0;
+      for (int r = 0; r < depth.height(); ++r) {
+        for (int c = 0; c < depth.width(); ++c) {
+          (mask.at(r, c) == 0 ? masked_with_depth : kept_with_depth) += depth.at(r, c) > 0;
+        }
+      }
+      EXPECT_EQ(masked_with_depth, 0) << image.name << " " << type;
+      EXPECT_GT(kept_with_depth, 100) << image.name << " " << type;
+    }
+  }
+  // Every fused point comes from pixels no mask excludes in any view that saw it.
+  const std::vector<FusedPoint> points = colmap::ReadFusedPly(out + "/fused.ply");
+  ASSERT_GT(points.size(), 100u);
+  const ViewSet views = colmap::ToViewSet(model);
+  int from_masked = 0;
+  for (const FusedPoint& p : points) {
+    for (const uint32_t v : p.visibility) {
+      if (views[v].name == "0006.png") continue;
+      const Eigen::Vector2d px = views[v].camera.project(views[v].pose.apply(p.xyz.cast<double>()));
+      from_masked += px.x() < masked - 1.5;
+    }
+  }
+  EXPECT_EQ(from_masked, 0);
+  const test::CommandResult unmasked = FromSparseTrained(tmp / "unmasked", "");
+  ASSERT_EQ(unmasked.exit_code, 0) << unmasked.output;
+  EXPECT_LT(points.size(), 0.9 * colmap::ReadFusedPly(tmp / "unmasked/fused.ply").size());
+  const std::string report = ReadFile(out + "/report.html");
+  EXPECT_NE(report.find("5 of 6 registered photos"), std::string::npos);
+
+  // The same masks: nothing runs again. One changed mask: the undistortion and everything after it.
+  const test::CommandResult again = FromSparseTrained(out, "--mask_path " + Quote(masks));
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_NE(again.output.find("fusion: done before, skipped"), std::string::npos) << again.output;
+  WriteLeftMask(masks + "/0001.png.png", 160, 120, 100);
+  const test::CommandResult changed = FromSparseTrained(out, "--mask_path " + Quote(masks));
+  ASSERT_EQ(changed.exit_code, 0) << changed.output;
+  EXPECT_NE(changed.output.find("undistort: done in"), std::string::npos) << changed.output;
+  EXPECT_NE(changed.output.find("depth: done in"), std::string::npos) << changed.output;
+  EXPECT_EQ(colmap::ReadMask(out + "/stereo/masks/0001.png.png").at(60, 80), 0);
+
+  // A mask of another size than its photo is an error that names it.
+  WriteLeftMask(masks + "/0002.png.png", 80, 60, 10);
+  ExpectOneLineError(FromSparse(Scene("images"), out, "--mask_path " + Quote(masks)),
+                     masks + "/0002.png.png: the mask is 80x60, but the photo 0002.png is 160x120");
+  ExpectOneLineError(FromSparse(Scene("images"), out, "--mask_path " + Quote(tmp / "nowhere")),
+                     "--mask_path " + (tmp / "nowhere") + ": the mask folder does not exist");
+}
+
+// The masks go through colmap's own undistortion, so they stay on their pixels under lens distortion and
+// downscaling: a checkerboard mask on the raw photos, undistorted, matches the checkerboard seen through the
+// undistorted camera (COLMAP's SIMPLE_RADIAL model, pixel centres at +0.5), and not the one merely resized.
+TEST_F(PipelineTest, MasksAreUndistortedWithThePhotos) {
+  test::TempDir tmp;
+  colmap::Reconstruction model = colmap::ReadSparseModel(Scene("sparse"));
+  const double k = 0.2;
+  for (auto& [id, camera] : model.cameras) {
+    // The synthetic photos are pinhole; calling them SIMPLE_RADIAL makes the undistorter warp them, which is
+    // all this test needs: the masks must be warped the same way.
+    camera = Camera(CameraModelId::kSimpleRadial, camera.width(), camera.height(),
+                    {camera.fx(), camera.cx(), camera.cy(), k});
+  }
+  colmap::WriteSparseModel(model, tmp / "distorted", colmap::ModelFormat::kBinary);
+  const std::string masks = tmp / "masks", out = tmp / "out";
+  fs::create_directories(masks);
+  auto checker = [](int col, int row) { return ((col / 16 + row / 16) % 2) ? 255 : 0; };
+  for (const colmap::Image& image : model.images) {
+    Mask mask(160, 120);
+    for (int r = 0; r < 120; ++r)
+      for (int c = 0; c < 160; ++c) mask.at(r, c) = checker(c, r);
+    colmap::WriteMask(masks + "/" + image.name + ".png", mask);
+  }
+  const test::CommandResult run = Pipeline(Scene("images"), out,
+                                           "--sparse " + Quote(tmp / "distorted") + " --mask_path " + Quote(masks) +
+                                               " --max_image_size 128 --stop_after undistort");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const colmap::Reconstruction undistorted = colmap::ReadSparseModel(out + "/sparse");
+  for (const colmap::Image& image : undistorted.images) {
+    const Camera& pinhole = undistorted.cameras.at(image.camera_id);
+    const Camera& raw = model.cameras.at(model.images[model.FindImageByName(image.name)].camera_id);
+    const Mask mask = colmap::ReadMask(out + "/stereo/masks/" + image.name + ".png");
+    ASSERT_EQ(mask.width(), pinhole.width()) << image.name;
+    ASSERT_EQ(mask.height(), pinhole.height()) << image.name;
+    EXPECT_EQ(std::max(mask.width(), mask.height()), 128) << image.name;
+    int agree = 0, agree_resized = 0, inside = 0;
+    for (int r = 0; r < mask.height(); ++r) {
+      for (int c = 0; c < mask.width(); ++c) {
+        const double x = (c + 0.5 - pinhole.cx()) / pinhole.fx(), y = (r + 0.5 - pinhole.cy()) / pinhole.fy();
+        const double radial = 1 + k * (x * x + y * y);
+        const double u = raw.fx() * x * radial + raw.cx(), v = raw.fy() * y * radial + raw.cy();
+        if (u < 1 || v < 1 || u >= 159 || v >= 119) continue;  // outside the raw photo
+        ++inside;
+        agree += mask.at(r, c) == checker(int(u), int(v));
+        agree_resized += mask.at(r, c) == checker(int((c + 0.5) * 160.0 / mask.width()),
+                                                   int((r + 0.5) * 120.0 / mask.height()));
+      }
+    }
+    ASSERT_GT(inside, mask.width() * mask.height() / 2) << image.name;
+    EXPECT_GT(agree, 0.97 * inside) << image.name;
+    EXPECT_LT(agree_resized, agree - 0.05 * inside) << image.name << ": the warp does not matter here";
+  }
+}
+
+// --bbox and --bbox_path crop the fusion in the model's frame; the box is in the fusion's record (another box
+// reruns only fusion and report) and on the report.
+TEST_F(PipelineTest, ABoundingBoxCropsTheFusion) {
+  test::TempDir tmp;
+  const std::string out = tmp / "out";
+  const test::CommandResult whole = FromSparseTrained(out, "");
+  ASSERT_EQ(whole.exit_code, 0) << whole.output;
+  const std::vector<FusedPoint> reference = colmap::ReadFusedPly(out + "/fused.ply");
+  ASSERT_GT(reference.size(), 100u);
+  Eigen::AlignedBox3f all;
+  for (const FusedPoint& p : reference) all.extend(p.xyz);
+  const Eigen::Vector3f lo = all.min() + 0.25f * all.sizes(), hi = all.max() - 0.25f * all.sizes();
+  std::ostringstream arg;
+  arg << lo.x() << "," << lo.y() << "," << lo.z() << "," << hi.x() << "," << hi.y() << "," << hi.z();
+  const test::CommandResult run = FromSparseTrained(out, "--bbox " + arg.str());
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find("depth: done before, skipped"), std::string::npos) << run.output;
+  EXPECT_NE(run.output.find("fusion: done in"), std::string::npos) << run.output;
+  const std::vector<FusedPoint> cropped = colmap::ReadFusedPly(out + "/fused.ply");
+  ASSERT_GT(cropped.size(), 10u);
+  EXPECT_LT(cropped.size(), 0.9 * reference.size());
+  const Eigen::AlignedBox3f box(lo, hi);
+  for (const FusedPoint& p : cropped) EXPECT_TRUE(box.contains(p.xyz)) << p.xyz.transpose();
+  const std::string report = ReadFile(out + "/report.html");
+  EXPECT_NE(report.find("<th>bounding box</th>"), std::string::npos);
+  EXPECT_NE(report.find("\"bbox\":[["), std::string::npos);  // drawn in the interactive view
+
+  // The same box from a file, as COLMAP's --bbox_path takes it: the same record, nothing runs again.
+  std::ofstream(tmp / "box.txt") << lo.x() << " " << lo.y() << " " << lo.z() << "\n" << hi.x() << " " << hi.y() << " "
+                                 << hi.z() << "\n";
+  const test::CommandResult from_file = FromSparseTrained(out, "--bbox_path " + Quote(tmp / "box.txt"));
+  ASSERT_EQ(from_file.exit_code, 0) << from_file.output;
+  EXPECT_NE(from_file.output.find("fusion: done before, skipped"), std::string::npos) << from_file.output;
+
+  ExpectOneLineError(FromSparse(Scene("images"), out, "--bbox 1,2,3"), "--bbox '1,2,3': expected six numbers");
+  ExpectOneLineError(FromSparse(Scene("images"), out, "--bbox 0,0,0,1,-1,1"), "--bbox: the minimum (0, 0, 0)");
+  ExpectOneLineError(FromSparse(Scene("images"), out, "--bbox 0,0,0,1,1,1 --bbox_path " + Quote(tmp / "box.txt")),
+                     "--bbox_path and --bbox both give a box");
+  ExpectOneLineError(FromSparse(Scene("images"), out, "--bbox_path " + Quote(tmp / "none.txt")),
+                     tmp / "none.txt" + ": cannot open the bounding box file");
+}
+
 // The one test with the real SfM: raw images of a small ring, plus one image that cannot be registered.
 TEST_F(PipelineTest, RealSfmFromRawImagesNamesTheImageItCannotRegister) {
   test::TempDir tmp;
   WriteRingScene(tmp / "scene", 480, 360, 2);
   WriteNoiseImage(tmp / "scene/images/zz_noise.png", 480, 360, 99);
+  // Masks through the SfM path too: colmap feature_extractor takes them (--ImageReader.mask_path), the noise
+  // image is masked out whole, and the registered photos' masks are undistorted with them.
+  const std::string masks = tmp / "masks";
+  fs::create_directories(masks);
+  for (const std::string& name : colmap::ListImages(tmp / "scene/images")) {
+    WriteLeftMask(masks + "/" + name + ".png", 480, 360, name == "zz_noise.png" ? 480 : 8);
+  }
   const std::string out = tmp / "out";
   const test::CommandResult result = Pipeline(tmp / "scene/images", out,
-                                              "--max_image_size 240 --num_views 2 --min_num_pixels 2 --align_to " +
-                                                  Quote(tmp / "scene/sparse"));
+                                              "--max_image_size 240 --num_views 2 --min_num_pixels 2 --mask_path " +
+                                                  Quote(masks) + " --align_to " + Quote(tmp / "scene/sparse"));
   ASSERT_EQ(result.exit_code, 0) << result.output;
   EXPECT_NE(result.output.find("13 found, 12 registered (not registered: zz_noise.png)"), std::string::npos)
       << result.output;
@@ -435,6 +627,15 @@ TEST_F(PipelineTest, RealSfmFromRawImagesNamesTheImageItCannotRegister) {
   EXPECT_NE(ReadFile(out + "/report.html").find("zz_noise.png"), std::string::npos);
   const RgbImage image = colmap::ReadImage(out + "/images/0001.png");
   EXPECT_EQ(std::max(image.width(), image.height()), 240);
+  EXPECT_EQ(CountFiles(out + "/stereo/masks", ".png"), 12);
+  const Mask mask = colmap::ReadMask(out + "/stereo/masks/0001.png.png");
+  EXPECT_EQ(mask.width(), image.width());
+  EXPECT_EQ(mask.at(mask.height() / 2, 0), 0);  // the left 8 of 480 columns, 4 of 240 (before undistortion)
+  EXPECT_EQ(mask.at(mask.height() / 2, mask.width() / 2), 255);
+  // colmap found no feature on the masked-out noise image.
+  EXPECT_TRUE(std::regex_search(ReadFile(out + "/sfm/logs/01_feature_extractor.log"),
+                                std::regex("Name: +zz_noise\\.png\\n( +[A-Za-z ]+:.*\\n)*? +Features: +0\\n")))
+      << ReadFile(out + "/sfm/logs/01_feature_extractor.log").substr(0, 3000);
   // --align_to: the workspace's cameras are in the scene's frame, within 0.5% of the ring's diameter.
   const colmap::Reconstruction exact = colmap::ReadSparseModel(tmp / "scene/sparse");
   const colmap::Reconstruction aligned = colmap::ReadSparseModel(out + "/sparse");

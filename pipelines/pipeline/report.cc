@@ -317,7 +317,11 @@ ReportSummary WriteReport(const std::string& html_path, const ReportInput& input
        << "<tr><th>total time</th><td class=\"num\">" << HtmlEscape(Progress::FormatDuration(input.total_seconds))
        << "</td></tr>"
        << "<tr><th>peak memory</th><td class=\"num\">" << std::setprecision(2) << input.peak_memory_gb
-       << " GB</td></tr></table>\n"
+       << " GB</td></tr>";
+  for (const auto& setting : input.settings) {
+    html << "<tr><th>" << HtmlEscape(setting.first) << "</th><td>" << HtmlEscape(setting.second) << "</td></tr>";
+  }
+  html << "</table>\n"
        << std::setprecision(1);
   if (!input.dropped_images.empty()) {
     html << "<p class=\"warn\">Not registered by SfM (" << input.dropped_images.size() << "):";
@@ -342,6 +346,7 @@ ReportSummary WriteReport(const std::string& html_path, const ReportInput& input
     ViewerInput viewer;
     viewer.points = &points;
     viewer.views = &views;
+    viewer.bbox = input.bbox;
     colmap::PlyMesh mesh;
     const fs::path mesh_path = ws / "meshed-poisson.ply";
     if (fs::exists(mesh_path)) {

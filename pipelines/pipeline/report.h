@@ -10,7 +10,10 @@
 #include <array>
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
+
+#include <Eigen/Geometry>
 
 #include "core/camera.h"
 #include "core/image.h"
@@ -79,6 +82,10 @@ struct ReportInput {
   int num_input_images = 0;
   std::vector<std::string> dropped_images;  // not registered by SfM
   std::vector<std::string> warnings;        // shown as a list (skipped files, downscaled images, ...)
+  // Inputs that shaped the result, shown in the summary ({"masks", "DIR: 12 of 12 photos"}, ...).
+  std::vector<std::pair<std::string, std::string>> settings;
+  // The crop of the cloud, drawn in the interactive view; empty = none.
+  Eigen::AlignedBox3d bbox;
   double peak_memory_gb = 0.0;
   double total_seconds = 0.0;
   int thumbnail_width = 192;

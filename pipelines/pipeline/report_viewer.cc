@@ -266,7 +266,13 @@ std::string ViewerHtml(const ViewerInput& input, const ViewerOptions& options, V
        << ",\"mesh_vertices\":" << mesh.vertices.size() << ",\"mesh_triangles\":" << s.triangles_shown
        << ",\"mesh_triangles_total\":" << s.triangles_total << ",\"frustum\":" << Number(frustum)
        << ",\"view\":{\"eye\":" << Vec(input.eye) << ",\"target\":" << Vec(input.target) << ",\"up\":" << Vec(input.up)
-       << "},\"cameras\":[";
+       << "},\"bbox\":";
+  if (input.bbox.isEmpty()) {
+    meta << "null";
+  } else {
+    meta << "[" << Vec(input.bbox.min()) << "," << Vec(input.bbox.max()) << "]";
+  }
+  meta << ",\"cameras\":[";
   for (size_t v = 0; v < views.size(); ++v) {
     const View& view = views[v];
     const Eigen::Matrix3d R = view.pose.R();

@@ -17,6 +17,8 @@
 #include "core/point_cloud.h"
 #include "core/view.h"
 
+#include <Eigen/Geometry>
+
 namespace mvs2 {
 namespace report {
 
@@ -34,6 +36,8 @@ struct ViewerInput {
   Eigen::Vector3d eye = Eigen::Vector3d(0, 0, -1);
   Eigen::Vector3d target = Eigen::Vector3d::Zero();
   Eigen::Vector3d up = Eigen::Vector3d(0, -1, 0);
+  // The crop box of the fusion, drawn as a wire box; empty = none.
+  Eigen::AlignedBox3d bbox;
 };
 
 struct ViewerSummary {

@@ -16,6 +16,7 @@
 #include "core/progress.h"
 #include "core/strings.h"
 #include "network/default_weights.h"
+#include "pipelines/stereo_fusion/stereo_fusion.h"
 
 namespace fs = std::filesystem;
 
@@ -87,6 +88,33 @@ void Pipeline::CheckOptions() {
   if (!o.align_to.empty()) {
     MVS2_CHECK(fs::is_directory(o.align_to), "--align_to " << o.align_to << ": the model folder does not exist");
   }
+  if (!o.mask_path.empty()) {
+    MVS2_CHECK(fs::is_directory(o.mask_path), "--mask_path " << o.mask_path << ": the mask folder does not exist");
+  }
+  MVS2_CHECK(o.bbox_path.empty() || !o.bbox, "--bbox_path and --bbox both give a box; pass one of them");
+  if (!o.bbox_path.empty()) settings_.bbox = ReadBoundingBox(o.bbox_path);
+  if (o.bbox) {
+    const std::array<double, 6>& b = *o.bbox;
+    const Eigen::Vector3d lo(b[0], b[1], b[2]), hi(b[3], b[4], b[5]);
+    MVS2_CHECK(lo.allFinite() && hi.allFinite() && (lo.array() <= hi.array()).all(),
+               "--bbox: the minimum (" << b[0] << ", " << b[1] << ", " << b[2] << ") must not exceed the maximum ("
+                                       << b[3] << ", " << b[4] << ", " << b[5] << ")");
+    settings_.bbox = Eigen::AlignedBox3d(lo, hi);
+  }
+}
+
+std::string Pipeline::MasksDir() const {
+  return options_.mask_path.empty() ? "" : (fs::path(out_) / "stereo" / "masks").string();
+}
+
+std::string Pipeline::MasksHash() const {
+  if (options_.mask_path.empty()) return "";
+  uint64_t hash = Fnv1a64("mvs2-masks-v1");
+  for (const std::string& name : images_) {
+    const fs::path mask = fs::path(options_.mask_path) / (name + ".png");
+    if (fs::is_regular_file(mask)) hash = Fnv1a64(name + '\n' + ReadFile(mask.string()), hash);
+  }
+  return HexDigest(hash);
 }
 
 std::string Pipeline::FingerprintPhotos(std::vector<std::string>* images, std::vector<std::string>* others) {
@@ -159,6 +187,14 @@ PipelineSummary Pipeline::Run() {
          ": " + JoinStrings(summary_.skipped_files, ", ", 20));
   }
   const QualityPreset& p = settings_.preset;
+  const std::string masks_hash = MasksHash();
+  const std::string mask_path = options_.mask_path.empty() ? "" : fs::absolute(options_.mask_path).string();
+  std::string bbox;
+  if (!settings_.bbox.isEmpty()) {
+    bbox = FormatExact(settings_.bbox.min().x()) + " " + FormatExact(settings_.bbox.min().y()) + " " +
+           FormatExact(settings_.bbox.min().z()) + " " + FormatExact(settings_.bbox.max().x()) + " " +
+           FormatExact(settings_.bbox.max().y()) + " " + FormatExact(settings_.bbox.max().z());
+  }
 
   std::vector<Stage> stages;
   stages.push_back({"check", "reading the photos",
@@ -189,7 +225,9 @@ PipelineSummary Pipeline::Run() {
                       {{"camera_model", options_.camera_model},
                        {"single_camera", std::to_string(options_.single_camera)},
                        {"matcher", options_.matcher},
-                       {"max_image_size", std::to_string(p.max_image_size)}},
+                       {"max_image_size", std::to_string(p.max_image_size)},
+                       {"mask_path", mask_path},
+                       {"masks_hash", masks_hash}},
                       [this](StageRecord* r) { RunSfmStage(r); },
                       [this](const StageRecord& r) { RestoreRegistration(r); },
                       [this, needed]() { return needed(2.0 * image_bytes_ / kGb + 0.2); }});
@@ -198,7 +236,9 @@ PipelineSummary Pipeline::Run() {
     stages.push_back({"undistort", "undistortion of the given model (colmap)",
                       {{"sparse", fs::absolute(model).string()},
                        {"model_hash", ModelHash(model)},
-                       {"max_image_size", std::to_string(p.max_image_size)}},
+                       {"max_image_size", std::to_string(p.max_image_size)},
+                       {"mask_path", mask_path},
+                       {"masks_hash", masks_hash}},
                       [this](StageRecord* r) { RunUndistortStage(r); },
                       [this](const StageRecord& r) { RestoreRegistration(r); },
                       [this, needed]() { return needed(2.0 * image_bytes_ / kGb + 0.1); }});
@@ -219,7 +259,8 @@ PipelineSummary Pipeline::Run() {
                      {"num_depths", std::to_string(p.num_depths)},
                      {"num_views", std::to_string(p.num_views)},
                      {"device", options_.device},
-                     {"adapt_iters", std::to_string(options_.adapt_iters)}},
+                     {"adapt_iters", std::to_string(options_.adapt_iters)},
+                     {"masks_hash", masks_hash}},
                     [this](StageRecord* r) { RunDepthStage(r); },
                     [this](const StageRecord& r) { summary_.num_depth_maps = std::atoi(r.results.at("depth_maps").c_str()); },
                     [this, needed, view_pixels]() {
@@ -236,7 +277,9 @@ PipelineSummary Pipeline::Run() {
                      {"min_confidence", FormatExact(p.fusion.min_confidence)},
                      {"sor_neighbors", std::to_string(p.filters.sor_neighbors)},
                      {"sor_std_ratio", FormatExact(p.filters.sor_std_ratio)},
-                     {"voxel_size", FormatExact(p.filters.voxel_size)}},
+                     {"voxel_size", FormatExact(p.filters.voxel_size)},
+                     {"masks_hash", masks_hash},
+                     {"bbox", bbox}},
                     [this](StageRecord* r) { RunFusionStage(r); },
                     [this](const StageRecord& r) { summary_.num_points = std::stoull(r.results.at("points")); },
                     [this, needed, view_pixels]() {
@@ -253,7 +296,7 @@ PipelineSummary Pipeline::Run() {
                       [needed]() { return needed(0.2); }});
   }
   stages.push_back({"report", "report.html",
-                    {{"mesh", std::to_string(options_.mesh)}},
+                    {{"mesh", std::to_string(options_.mesh)}, {"masks_hash", masks_hash}, {"bbox", bbox}},
                     [this](StageRecord* r) { RunReportStage(r); },
                     [this](const StageRecord&) { summary_.report_path = (fs::path(out_) / "report.html").string(); },
                     nullptr});

@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Geometry>
+
 #include "colmap_plugin/colmap_runner.h"
 #include "pipelines/pipeline/pipeline.h"
 #include "pipelines/pipeline/stage_record.h"
@@ -20,6 +22,8 @@ namespace pipeline {
 
 struct Settings {
   QualityPreset preset;
+  // The crop of the fused cloud (--bbox_path or --bbox), checked; empty = none.
+  Eigen::AlignedBox3d bbox;
   std::string weights;
   std::string weights_hash;
   std::string colmap;
@@ -51,6 +55,13 @@ class Pipeline {
   void RunSfmStage(StageRecord* record);
   void RunUndistortStage(StageRecord* record);
   void RestoreRegistration(const StageRecord& record);
+  // With --mask_path: the masks of the registered photos undistorted as image_undistorter undistorted the
+  // photos (colmap itself, from `model_path`, the model before undistortion) into OUT/stereo/masks/NAME.png.
+  void UndistortMasks(const std::string& model_path, StageRecord* record);
+  // Hash of the masks of the photos (names and bytes); "" without --mask_path.
+  std::string MasksHash() const;
+  // OUT/stereo/masks, or "" without --mask_path.
+  std::string MasksDir() const;
   void RunAlignStage(StageRecord* record);
   void RunDepthStage(StageRecord* record);
   void RunFusionStage(StageRecord* record);

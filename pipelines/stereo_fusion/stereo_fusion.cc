@@ -25,8 +25,6 @@ void StereoFusionOptions::Check() const {
   filters.Check();
 }
 
-namespace {
-
 Eigen::AlignedBox3d ReadBoundingBox(const std::string& path) {
   std::ifstream in(path);
   MVS2_CHECK(in.is_open(), path << ": cannot open the bounding box file");
@@ -37,6 +35,8 @@ Eigen::AlignedBox3d ReadBoundingBox(const std::string& path) {
              path << ": the box minimum [" << lo.transpose() << "] exceeds its maximum [" << hi.transpose() << "]");
   return Eigen::AlignedBox3d(lo, hi);
 }
+
+namespace {
 
 // For each fused image, the other fused images that share the most sparse points with it (COLMAP's
 // neighbour choice for fusion), best first, ties to the earlier image, at most `max_neighbors`.

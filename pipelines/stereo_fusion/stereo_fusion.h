@@ -47,4 +47,8 @@ struct StereoFusionSummary {
 
 StereoFusionSummary RunStereoFusion(const StereoFusionOptions& options);
 
+// A box file as COLMAP's --bbox_path reads it: "min_x min_y min_z max_x max_y max_z" (any whitespace). Throws one
+// line naming the file when it cannot be read, holds fewer than six numbers or its minimum exceeds its maximum.
+Eigen::AlignedBox3d ReadBoundingBox(const std::string& path);
+
 }  // namespace mvs2

@@ -148,6 +148,12 @@ function main() {
   }
   paintFrusta();
 
+  // The fusion's crop box, when the pipeline had one.
+  if (meta.bbox) {
+    const box = new THREE.Box3(new THREE.Vector3().fromArray(meta.bbox[0]), new THREE.Vector3().fromArray(meta.bbox[1]));
+    scene.add(new THREE.Box3Helper(box, new THREE.Color(0x66cc66)));
+  }
+
   const controls = new OrbitControls(camera, canvas);
   controls.screenSpacePanning = true;
   controls.zoomToCursor = true;
