@@ -253,8 +253,10 @@ void WriteFusedPly(const std::string& path, const PointCloud& points) {
   // assembled in chunks and written with one call each: per-value stream writes dominate for millions of points.
   constexpr size_t kRecord = 6 * sizeof(float) + 3;
   constexpr size_t kChunk = 1 << 16;
+  // The pair is committed as one (core/file_io.h AtomicFileSet): a kill leaves the old pair or the new one.
+  AtomicFileSet files(FusedPlyJournalPath(path));
   auto write_visibility = [&] {
-    WriteFileAtomic(path + ".vis", [&](std::ostream& out) {
+    files.Write(path + ".vis", [&](std::ostream& out) {
       WriteBinary<uint64_t>(out, points.size());
       std::vector<uint32_t> buffer;
       buffer.reserve(1 << 18);
@@ -272,7 +274,7 @@ void WriteFusedPly(const std::string& path, const PointCloud& points) {
   // for a million points the two take a good part of a fast fusion's time).
   std::future<void> visibility = std::async(std::launch::async, write_visibility);
   try {
-    WriteFileAtomic(path, [&](std::ostream& out) {
+    files.Write(path, [&](std::ostream& out) {
       out << "ply\nformat binary_little_endian 1.0\nelement vertex " << points.size() << "\n"
           << "property float x\nproperty float y\nproperty float z\n"
           << "property float nx\nproperty float ny\nproperty float nz\n"
@@ -297,6 +299,12 @@ void WriteFusedPly(const std::string& path, const PointCloud& points) {
     throw;
   }
   visibility.get();
+  files.Commit();
+}
+
+std::string FusedPlyJournalPath(const std::string& path) {
+  const fs::path p(path);
+  return (p.parent_path() / ("." + p.filename().string() + ".commit")).string();
 }
 
 void WriteFusedPly(const std::string& path, const std::vector<FusedPoint>& points) {
@@ -304,6 +312,7 @@ void WriteFusedPly(const std::string& path, const std::vector<FusedPoint>& point
 }
 
 std::vector<FusedPoint> ReadFusedPly(const std::string& path) {
+  RecoverFileSet(FusedPlyJournalPath(path));  // a write of the pair that was interrupted is finished first
   const std::string data = ReadFile(path);
   size_t pos = 0;
   auto next_line = [&]() {

@@ -45,6 +45,8 @@ using FusedPoint = ::mvs2::FusedPoint;
 // red green blue) and, beside it, PATH.vis (u64 count, then per point u32 n and n u32 image indices).
 void WriteFusedPly(const std::string& path, const PointCloud& points);
 void WriteFusedPly(const std::string& path, const std::vector<FusedPoint>& points);
+// The journal of WriteFusedPly's commit of the pair: DIR/.NAME.commit (NAME = fused.ply).
+std::string FusedPlyJournalPath(const std::string& path);
 // Reads fused.ply and, when present, PATH.vis (visibility left empty otherwise).
 std::vector<FusedPoint> ReadFusedPly(const std::string& path);
 

@@ -92,6 +92,13 @@ void Reconstruction::Check(const std::string& source) const {
 
 namespace {
 
+// Image names become paths (WORKSPACE/images/NAME, stereo/depth_maps/NAME.*, masks): each must stay inside its
+// folder, so a model from elsewhere cannot make us read or write outside the workspace.
+void CheckImageName(const std::string& where, const std::string& name) {
+  const std::string why = WhyNotARelativeName(name);
+  MVS2_CHECK(why.empty(), where << ": the image name is not a path inside the images folder: " << why);
+}
+
 const char* const kModelFiles[] = {"cameras", "images", "points3D"};
 
 bool HasAllFiles(const std::string& dir, const char* ext) {
@@ -174,6 +181,7 @@ std::vector<Image> ReadImagesBinary(const std::string& path) {
     image.camera_id = in.Read<uint32_t>(record, "camera_id");
     image.name = in.ReadNulTerminated(record, "name");
     record += " '" + image.name + "'";
+    CheckImageName(path + ": " + record, image.name);
     image.pose = MakePose(path + ": " + record, q, t);
     const uint64_t num_points = in.ReadCount(record, "num_points2D", 3 * 8);
     image.points2D.resize(num_points);
@@ -222,8 +230,8 @@ std::vector<Point3D> ReadPoints3DBinary(const std::string& path) {
   return points;
 }
 
-void WriteCamerasBinary(const std::map<uint32_t, Camera>& cameras, const std::string& path) {
-  WriteFileAtomic(path, [&](std::ostream& out) {
+void WriteCamerasBinary(const std::map<uint32_t, Camera>& cameras, const std::string& path, AtomicFileSet* files) {
+  files->Write(path, [&](std::ostream& out) {
     WriteBinary<uint64_t>(out, cameras.size());
     for (const auto& [camera_id, camera] : cameras) {
       WriteBinary<uint32_t>(out, camera_id);
@@ -235,8 +243,8 @@ void WriteCamerasBinary(const std::map<uint32_t, Camera>& cameras, const std::st
   });
 }
 
-void WriteImagesBinary(const std::vector<Image>& images, const std::string& path) {
-  WriteFileAtomic(path, [&](std::ostream& out) {
+void WriteImagesBinary(const std::vector<Image>& images, const std::string& path, AtomicFileSet* files) {
+  files->Write(path, [&](std::ostream& out) {
     WriteBinary<uint64_t>(out, images.size());
     for (const Image& image : images) {
       WriteBinary<uint32_t>(out, image.image_id);
@@ -254,8 +262,8 @@ void WriteImagesBinary(const std::vector<Image>& images, const std::string& path
   });
 }
 
-void WritePoints3DBinary(const std::vector<Point3D>& points, const std::string& path) {
-  WriteFileAtomic(path, [&](std::ostream& out) {
+void WritePoints3DBinary(const std::vector<Point3D>& points, const std::string& path, AtomicFileSet* files) {
+  files->Write(path, [&](std::ostream& out) {
     WriteBinary<uint64_t>(out, points.size());
     for (const Point3D& point : points) {
       WriteBinary<uint64_t>(out, point.point3D_id);
@@ -413,6 +421,7 @@ std::vector<Image> ReadImagesText(const std::string& path) {
     image.name = tokens[9];
     for (size_t k = 10; k < tokens.size(); ++k) image.name += " " + tokens[k];
     where += " '" + image.name + "'";
+    CheckImageName(where, image.name);
     image.pose = MakePose(where, q, t);
     ++i;
     // The 2D points line; a file that ends right after the image line has none (COLMAP writes an empty line).
@@ -479,8 +488,8 @@ std::vector<Point3D> ReadPoints3DText(const std::string& path) {
 // Enough digits that every double reads back bit for bit.
 void SetFullPrecision(std::ostream& out) { out << std::setprecision(std::numeric_limits<double>::max_digits10); }
 
-void WriteCamerasText(const std::map<uint32_t, Camera>& cameras, const std::string& path) {
-  WriteFileAtomic(path, [&](std::ostream& out) {
+void WriteCamerasText(const std::map<uint32_t, Camera>& cameras, const std::string& path, AtomicFileSet* files) {
+  files->Write(path, [&](std::ostream& out) {
     SetFullPrecision(out);
     out << "# Camera list with one line of data per camera:\n"
         << "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n"
@@ -493,12 +502,12 @@ void WriteCamerasText(const std::map<uint32_t, Camera>& cameras, const std::stri
   });
 }
 
-void WriteImagesText(const std::vector<Image>& images, const std::string& path) {
+void WriteImagesText(const std::vector<Image>& images, const std::string& path, AtomicFileSet* files) {
   size_t observations = 0;
   for (const Image& image : images) {
     for (const Point2D& point : image.points2D) observations += point.HasPoint3D() ? 1 : 0;
   }
-  WriteFileAtomic(path, [&](std::ostream& out) {
+  files->Write(path, [&](std::ostream& out) {
     SetFullPrecision(out);
     out << "# Image list with two lines of data per image:\n"
         << "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n"
@@ -527,10 +536,10 @@ void WriteImagesText(const std::vector<Image>& images, const std::string& path) 
   });
 }
 
-void WritePoints3DText(const std::vector<Point3D>& points, const std::string& path) {
+void WritePoints3DText(const std::vector<Point3D>& points, const std::string& path, AtomicFileSet* files) {
   size_t observations = 0;
   for (const Point3D& point : points) observations += point.track.size();
-  WriteFileAtomic(path, [&](std::ostream& out) {
+  files->Write(path, [&](std::ostream& out) {
     SetFullPrecision(out);
     out << "# 3D point list with one line of data per point:\n"
         << "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)\n"
@@ -567,7 +576,9 @@ std::string ResolveSparseModelPath(const std::string& path) {
 }
 
 Reconstruction ReadSparseModel(const std::string& path) {
+  RecoverFileSet(ModelJournalPath(path));  // an interrupted WriteSparseModel is finished first
   const std::string dir = ResolveSparseModelPath(path);
+  RecoverFileSet(ModelJournalPath(dir));
   const fs::path base(dir);
   Reconstruction model;
   if (HasAllFiles(dir, ".bin")) {
@@ -587,16 +598,21 @@ void WriteSparseModel(const Reconstruction& model, const std::string& path, Mode
   model.Check("model to write to " + path);
   CreateDirectories(path);
   const fs::path base(path);
+  // The three files are committed as one (core/file_io.h AtomicFileSet): a kill leaves the old model or the new.
+  AtomicFileSet files(ModelJournalPath(path));
   if (format == ModelFormat::kBinary) {
-    WriteCamerasBinary(model.cameras, (base / "cameras.bin").string());
-    WriteImagesBinary(model.images, (base / "images.bin").string());
-    WritePoints3DBinary(model.points3D, (base / "points3D.bin").string());
+    WriteCamerasBinary(model.cameras, (base / "cameras.bin").string(), &files);
+    WriteImagesBinary(model.images, (base / "images.bin").string(), &files);
+    WritePoints3DBinary(model.points3D, (base / "points3D.bin").string(), &files);
   } else {
-    WriteCamerasText(model.cameras, (base / "cameras.txt").string());
-    WriteImagesText(model.images, (base / "images.txt").string());
-    WritePoints3DText(model.points3D, (base / "points3D.txt").string());
+    WriteCamerasText(model.cameras, (base / "cameras.txt").string(), &files);
+    WriteImagesText(model.images, (base / "images.txt").string(), &files);
+    WritePoints3DText(model.points3D, (base / "points3D.txt").string(), &files);
   }
+  files.Commit();
 }
+
+std::string ModelJournalPath(const std::string& dir) { return (fs::path(dir) / ".mvs2-model.commit").string(); }
 
 ViewSet ToViewSet(const Reconstruction& model) {
   ViewSet views;

@@ -67,6 +67,8 @@ enum class ModelFormat { kBinary, kText };
 Reconstruction ReadSparseModel(const std::string& path);
 // Writes cameras, images and points3D in the format (atomic per file); creates the folder.
 void WriteSparseModel(const Reconstruction& model, const std::string& path, ModelFormat format);
+// The journal of WriteSparseModel's commit of the three files: DIR/.mvs2-model.commit.
+std::string ModelJournalPath(const std::string& dir);
 
 // The folder that ReadSparseModel would read for `path` (itself, or `path/0`); throws when neither has a model.
 std::string ResolveSparseModelPath(const std::string& path);

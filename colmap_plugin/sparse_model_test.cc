@@ -126,6 +126,47 @@ class BadSparseModelTest : public ::testing::Test {
   test::TempDir dir_;
 };
 
+// Image names become paths: one that leaves the images folder is refused, in both formats, naming the file
+// and the image.
+TEST_F(BadSparseModelTest, ImageNamesMustStayInsideTheWorkspace) {
+  for (const char* bad : {"../evil.png", "/etc/passwd", "sub/../../x.png", "a//b.png"}) {
+    for (const ModelFormat format : {ModelFormat::kBinary, ModelFormat::kText}) {
+      Reconstruction model = model_;
+      model.images[1].name = bad;
+      const std::string dir = dir_ / (std::string(format == ModelFormat::kBinary ? "bin" : "txt") + "_" +
+                                      std::to_string(std::hash<std::string>()(bad)));
+      WriteSparseModel(model, dir, format);
+      EXPECT_THAT(ReadError(dir), AllOf(HasSubstr(format == ModelFormat::kBinary ? "images.bin" : "images.txt"),
+                                        HasSubstr(std::string("'") + bad + "'"),
+                                        HasSubstr("the image name is not a path inside the images folder")))
+          << bad;
+    }
+  }
+  // Sub-folders are fine.
+  Reconstruction model = model_;
+  model.images[1].name = "sub/dir/b.png";
+  WriteSparseModel(model, dir_ / "subfolders", ModelFormat::kBinary);
+  EXPECT_EQ(ReadSparseModel(dir_ / "subfolders").images[1].name, "sub/dir/b.png");
+}
+
+// A kill between the renames of WriteSparseModel leaves its journal; the next reader finishes the commit.
+TEST_F(BadSparseModelTest, AnInterruptedModelWriteIsFinishedByTheNextRead) {
+  const std::string dir = dir_ / "interrupted";
+  WriteSparseModel(model_, dir, ModelFormat::kBinary);
+  Reconstruction moved = model_;
+  moved.points3D[0].xyz = Eigen::Vector3d(7, 8, 9);
+  // What the commit leaves after renaming cameras.bin and images.bin but not points3D.bin yet.
+  const std::string tmp = dir + "/.points3D.tmp-1-9.bin";
+  WriteSparseModel(moved, dir_ / "moved", ModelFormat::kBinary);
+  fs::copy_file(dir_ / "moved/points3D.bin", tmp);
+  WriteBytes(ModelJournalPath(dir), dir + "/.cameras.tmp-1-7.bin\t" + dir + "/cameras.bin\n" + dir +
+                                        "/.images.tmp-1-8.bin\t" + dir + "/images.bin\n" + tmp + "\t" + dir +
+                                        "/points3D.bin\nend\n");
+  EXPECT_EQ(ReadSparseModel(dir).points3D[0].xyz, Eigen::Vector3d(7, 8, 9));
+  EXPECT_FALSE(fs::exists(ModelJournalPath(dir)));
+  EXPECT_FALSE(fs::exists(tmp));
+}
+
 // cameras.bin offsets: count 0, camera_id 8, model_id 12, width 16, height 24, params 32.
 TEST_F(BadSparseModelTest, BinaryUnknownCameraModelId) {
   WriteSparseModel(model_, dir_.path(), ModelFormat::kBinary);

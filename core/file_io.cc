@@ -1,6 +1,7 @@
 #include "core/file_io.h"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <sys/file.h>
 #include <sys/statvfs.h>
 #include <unistd.h>
@@ -12,6 +13,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <sstream>
 
 #include "core/error.h"
@@ -22,9 +24,22 @@ namespace mvs2 {
 
 namespace {
 
-// Flushes the file's data to disk so that the rename never exposes an empty file after a crash.
-void SyncFile(const std::string& path) {
+// Flushes the file's data to disk so that the rename never exposes an empty file after a crash. A failed
+// fsync (EIO, ENOSPC, EDQUOT: the data did not reach the disk) is an error naming `what`; filesystems that
+// cannot sync (EINVAL, EROFS on some special ones) are left alone.
+void SyncFile(const std::string& path, const std::string& what) {
   const int fd = ::open(path.c_str(), O_RDONLY);
+  MVS2_CHECK(fd >= 0, what << ": cannot reopen the written file to flush it: " << std::strerror(errno));
+  const int rc = ::fsync(fd);
+  const int error = errno;
+  ::close(fd);
+  MVS2_CHECK(rc == 0 || error == EINVAL || error == EROFS,
+             what << ": flushing the written file to disk failed: " << std::strerror(error));
+}
+
+// Makes a rename durable: the folder's entry is flushed too (errors ignored: not every filesystem can).
+void SyncFolder(const std::string& dir) {
+  const int fd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY);
   if (fd >= 0) {
     ::fsync(fd);
     ::close(fd);
@@ -37,7 +52,12 @@ void RemoveQuietly(const std::string& path) {
 }
 
 void CommitTemporary(const std::string& tmp, const std::string& path) {
-  SyncFile(tmp);
+  try {
+    SyncFile(tmp, path);
+  } catch (...) {
+    RemoveQuietly(tmp);
+    throw;
+  }
   std::error_code ec;
   fs::rename(tmp, path, ec);
   if (ec) {
@@ -89,6 +109,138 @@ void WriteFileAtomicPath(const std::string& path, const std::function<void(const
 
 void WriteTextFileAtomic(const std::string& path, const std::string& contents) {
   WriteFileAtomic(path, [&](std::ostream& out) { out << contents; });
+}
+
+namespace {
+
+// Writes the stream of `writer` to `tmp` (no rename); throws naming `path`.
+void WriteTemporary(const std::string& tmp, const std::string& path, const std::function<void(std::ostream&)>& writer) {
+  std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+  MVS2_CHECK(out.is_open(), path << ": cannot open for writing: " << std::strerror(errno));
+  writer(out);
+  out.flush();
+  MVS2_CHECK(out.good(), path << ": write failed (disk full?)");
+  out.close();
+  MVS2_CHECK(!out.fail(), path << ": closing the written file failed (disk full?)");
+  SyncFile(tmp, path);
+}
+
+// The journal: one "TMP\tTARGET" line per file, then "end".
+std::vector<std::pair<std::string, std::string>> ReadJournal(const std::string& journal, bool* complete) {
+  std::vector<std::pair<std::string, std::string>> renames;
+  std::istringstream lines(ReadFile(journal));
+  std::string line;
+  *complete = false;
+  while (std::getline(lines, line)) {
+    if (line == "end") {
+      *complete = true;
+      break;
+    }
+    const size_t tab = line.find('\t');
+    if (tab == std::string::npos) break;
+    renames.emplace_back(line.substr(0, tab), line.substr(tab + 1));
+  }
+  return renames;
+}
+
+}  // namespace
+
+AtomicFileSet::AtomicFileSet(std::string journal_path) : journal_(std::move(journal_path)) {
+  RecoverFileSet(journal_);
+}
+
+AtomicFileSet::~AtomicFileSet() {
+  if (committed_) return;
+  for (const auto& entry : files_) RemoveQuietly(entry.first);
+}
+
+void AtomicFileSet::Write(const std::string& path, const std::function<void(std::ostream&)>& writer) {
+  const std::string tmp = TemporaryPathFor(path);
+  try {
+    WriteTemporary(tmp, path, writer);
+  } catch (...) {
+    RemoveQuietly(tmp);
+    throw;
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  files_.emplace_back(tmp, path);
+}
+
+void AtomicFileSet::Commit() {
+  MVS2_CHECK(!committed_, journal_ << ": the file set was committed already");
+  std::ostringstream journal;
+  for (const auto& entry : files_) journal << entry.first << '\t' << entry.second << '\n';
+  journal << "end\n";
+  // Once the journal is on disk the new set is decided: a kill from here on is finished by RecoverFileSet.
+  WriteTextFileAtomic(journal_, journal.str());
+  SyncFolder(fs::path(journal_).parent_path().string());
+  for (const auto& entry : files_) {
+    std::error_code ec;
+    fs::rename(entry.first, entry.second, ec);
+    MVS2_CHECK(!ec, entry.second << ": cannot move the written file into place: " << ec.message() << " (rerun: "
+                                 << journal_ << " finishes the set)");
+    SyncFolder(fs::path(entry.second).parent_path().string());
+  }
+  committed_ = true;
+  RemoveQuietly(journal_);
+}
+
+bool RecoverFileSet(const std::string& journal_path) {
+  std::error_code ec;
+  if (!fs::is_regular_file(journal_path, ec)) return false;
+  bool complete = false;
+  const auto renames = ReadJournal(journal_path, &complete);
+  if (complete) {
+    for (const auto& entry : renames) {
+      if (!fs::exists(entry.first, ec)) continue;  // moved before the interruption
+      fs::rename(entry.first, entry.second, ec);
+      MVS2_CHECK(!ec, entry.second << ": cannot finish the interrupted write recorded in " << journal_path << ": "
+                                   << ec.message());
+    }
+  }
+  // An incomplete journal was itself interrupted (it is written atomically, so this is a foreign file): nothing
+  // was renamed, the old set stands.
+  RemoveQuietly(journal_path);
+  return complete;
+}
+
+std::string WhyNotARelativeName(const std::string& name) {
+  if (name.empty()) return "it is empty";
+  if (name[0] == '/') return "it is absolute";
+  for (const char c : name) {
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) return "it holds a control character";
+  }
+  size_t begin = 0;
+  while (true) {
+    const size_t end = name.find('/', begin);
+    const std::string part = name.substr(begin, end == std::string::npos ? std::string::npos : end - begin);
+    if (part.empty()) return "it has an empty folder name ('//' or a trailing '/')";
+    if (part == "..") return "it has a '..' component";
+    if (part == ".") return "it has a '.' component";
+    if (end == std::string::npos) break;
+    begin = end + 1;
+  }
+  return "";
+}
+
+size_t RemoveStaleTemporaries(const std::string& dir) {
+  size_t removed = 0;
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) return 0;
+  for (auto it = fs::recursive_directory_iterator(dir, fs::directory_options::skip_permission_denied, ec);
+       !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
+    if (!it->is_regular_file(ec)) continue;
+    // ".STEM.tmp-PID-N.EXT", as TemporaryPathFor names them.
+    const std::string name = it->path().filename().string();
+    const size_t at = name.find(".tmp-");
+    if (name.empty() || name[0] != '.' || at == std::string::npos) continue;
+    const long pid = std::strtol(name.c_str() + at + 5, nullptr, 10);
+    if (pid <= 0 || pid == ::getpid()) continue;
+    if (::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM) continue;  // its writer is still running
+    std::error_code remove_ec;
+    if (fs::remove(it->path(), remove_ec)) ++removed;
+  }
+  return removed;
 }
 
 std::string ReadFile(const std::string& path) {

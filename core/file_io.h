@@ -7,7 +7,9 @@
 #include <cstdint>
 #include <functional>
 #include <iosfwd>
+#include <mutex>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace mvs2 {
@@ -22,6 +24,38 @@ void WriteFileAtomicPath(const std::string& path, const std::function<void(const
 
 // Writes a whole string atomically.
 void WriteTextFileAtomic(const std::string& path, const std::string& contents);
+
+// Files that belong together (fused.ply and fused.ply.vis, a sparse model's three files), committed as one: each
+// Write() goes to a temporary file beside its target (flushed to disk); Commit() writes a journal listing the
+// renames, renames every file into place and removes the journal. A kill before the journal is written leaves
+// the old set (and temporaries that RemoveStaleTemporaries clears); a kill after it is finished by
+// RecoverFileSet, which the readers of such sets call first, so a reader sees the old set or the new one. Files
+// not committed are removed with the object. Write() may be called from several threads.
+class AtomicFileSet {
+ public:
+  // Finishes an interrupted commit of the same journal first.
+  explicit AtomicFileSet(std::string journal_path);
+  ~AtomicFileSet();
+  AtomicFileSet(const AtomicFileSet&) = delete;
+  AtomicFileSet& operator=(const AtomicFileSet&) = delete;
+
+  void Write(const std::string& path, const std::function<void(std::ostream&)>& writer);
+  void Commit();
+
+ private:
+  std::string journal_;
+  std::vector<std::pair<std::string, std::string>> files_;  // temporary, target
+  std::mutex mutex_;
+  bool committed_ = false;
+};
+
+// Finishes the commit a journal records, if one is there (true when it did). Throws naming the file when a
+// rename fails.
+bool RecoverFileSet(const std::string& journal_path);
+
+// Removes the temporary files (TemporaryPathFor's names) under `dir` left by writers that are no longer
+// running (killed mid-write); returns how many.
+size_t RemoveStaleTemporaries(const std::string& dir);
 
 // Reads a whole file; throws naming the file when it cannot be opened or read.
 std::string ReadFile(const std::string& path);
@@ -49,6 +83,11 @@ std::string PathRelativeTo(const std::string& path, const std::string& root);
 
 // Bytes an unprivileged process may still write on the filesystem of `path`; throws naming it.
 uint64_t FreeSpaceBytes(const std::string& path);
+
+// Why `name` (an image name from a model or a list) is not a relative path that stays inside its folder, or ""
+// when it is: empty, absolute, a "." or ".." component, an empty component ("a//b", a trailing '/'), or a control
+// character. Folders ("sub/0001.png") are fine.
+std::string WhyNotARelativeName(const std::string& name);
 
 // Removes a file or a folder with everything in it; a missing path is fine, a failure throws naming it.
 void RemoveAll(const std::string& path);

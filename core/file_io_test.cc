@@ -1,5 +1,8 @@
 #include "core/file_io.h"
 
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <filesystem>
 #include <fstream>
 
@@ -133,6 +136,88 @@ TEST(Files, FileLockIsExclusive) {
   FileLock other(dir / "lock");
   EXPECT_FALSE(other.TryLock());
   EXPECT_THROW(FileLock(dir / "no_folder/lock"), Error);
+}
+
+TEST(Files, RelativeNamesStayInsideTheirFolder) {
+  for (const char* good : {"0001.png", "sub/0001.png", "a b/c d.jpg", "..hidden.png", "x..y/z"}) {
+    EXPECT_EQ(WhyNotARelativeName(good), "") << good;
+  }
+  EXPECT_EQ(WhyNotARelativeName(""), "it is empty");
+  EXPECT_EQ(WhyNotARelativeName("/abs.png"), "it is absolute");
+  EXPECT_EQ(WhyNotARelativeName("../x.png"), "it has a '..' component");
+  EXPECT_EQ(WhyNotARelativeName("a/../../x.png"), "it has a '..' component");
+  EXPECT_EQ(WhyNotARelativeName("./x.png"), "it has a '.' component");
+  EXPECT_EQ(WhyNotARelativeName("a//x.png"), "it has an empty folder name ('//' or a trailing '/')");
+  EXPECT_EQ(WhyNotARelativeName("a/"), "it has an empty folder name ('//' or a trailing '/')");
+  EXPECT_EQ(WhyNotARelativeName("a\nb"), "it holds a control character");
+}
+
+TEST(AtomicFileSet, CommitsEveryFileOrNone) {
+  test::TempDir dir;
+  WriteTextFileAtomic(dir / "a", "old a");
+  WriteTextFileAtomic(dir / "b", "old b");
+  {
+    AtomicFileSet set(dir / ".pair.commit");
+    set.Write(dir / "a", [](std::ostream& out) { out << "new a"; });
+    set.Write(dir / "b", [](std::ostream& out) { out << "new b"; });
+    // Written but not committed: the old pair is what a reader sees.
+    EXPECT_EQ(ReadFile(dir / "a"), "old a");
+    EXPECT_EQ(ReadFile(dir / "b"), "old b");
+  }  // destroyed without Commit: the temporaries go
+  EXPECT_EQ(ReadFile(dir / "a"), "old a");
+  EXPECT_EQ(CountEntries(dir.path()), 2u);  // no hidden temporaries left
+
+  AtomicFileSet set(dir / ".pair.commit");
+  set.Write(dir / "a", [](std::ostream& out) { out << "new a"; });
+  set.Write(dir / "b", [](std::ostream& out) { out << "new b"; });
+  set.Commit();
+  EXPECT_EQ(ReadFile(dir / "a"), "new a");
+  EXPECT_EQ(ReadFile(dir / "b"), "new b");
+  EXPECT_FALSE(fs::exists(dir / ".pair.commit"));
+}
+
+TEST(AtomicFileSet, AnInterruptedCommitIsFinishedByRecovery) {
+  test::TempDir dir;
+  WriteTextFileAtomic(dir / "a", "old a");
+  WriteTextFileAtomic(dir / "b", "old b");
+  // What a kill between the two renames of a commit leaves: the journal, "a" already moved, "b"'s temporary.
+  WriteTextFileAtomic(dir / "a", "new a");
+  WriteTextFileAtomic(dir / ".b.tmp-1-1", "new b");
+  WriteTextFileAtomic(dir / ".pair.commit", (dir / ".a.tmp-1-0") + "\t" + (dir / "a") + "\n" + (dir / ".b.tmp-1-1") +
+                                                "\t" + (dir / "b") + "\nend\n");
+  EXPECT_TRUE(RecoverFileSet(dir / ".pair.commit"));
+  EXPECT_EQ(ReadFile(dir / "a"), "new a");
+  EXPECT_EQ(ReadFile(dir / "b"), "new b");
+  EXPECT_FALSE(fs::exists(dir / ".pair.commit"));
+  EXPECT_FALSE(fs::exists(dir / ".b.tmp-1-1"));
+  EXPECT_FALSE(RecoverFileSet(dir / ".pair.commit"));  // nothing left to do
+  // A journal cut short (not ours: ours is written atomically) changes nothing.
+  WriteTextFileAtomic(dir / ".c.tmp-1-2", "new c");
+  WriteTextFileAtomic(dir / ".pair.commit", (dir / ".c.tmp-1-2") + "\t" + (dir / "c") + "\n");
+  EXPECT_FALSE(RecoverFileSet(dir / ".pair.commit"));
+  EXPECT_FALSE(fs::exists(dir / "c"));
+}
+
+TEST(AtomicFileSet, StaleTemporariesOfDeadWritersAreRemoved) {
+  test::TempDir dir;
+  CreateDirectories(dir / "sub");
+  // A pid that is not running: a child that has exited and been reaped.
+  const pid_t child = ::fork();
+  if (child == 0) ::_exit(0);
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  const std::string dead = std::to_string(child), alive = std::to_string(::getpid());
+  WriteTextFileAtomic(dir / ("sub/.fused.tmp-" + dead + "-3.ply"), "x");
+  WriteTextFileAtomic(dir / (".map.tmp-" + dead + "-0.bin"), "x");
+  WriteTextFileAtomic(dir / (".mine.tmp-" + alive + "-0.bin"), "x");  // this process's: in flight
+  WriteTextFileAtomic(dir / ".hidden.txt", "x");                     // not a temporary
+  WriteTextFileAtomic(dir / "map.tmp-5-0.bin", "x");                  // not hidden: not ours
+  EXPECT_EQ(RemoveStaleTemporaries(dir.path()), 2u);
+  EXPECT_FALSE(fs::exists(dir / ("sub/.fused.tmp-" + dead + "-3.ply")));
+  EXPECT_FALSE(fs::exists(dir / (".map.tmp-" + dead + "-0.bin")));
+  EXPECT_TRUE(fs::exists(dir / (".mine.tmp-" + alive + "-0.bin")));
+  EXPECT_TRUE(fs::exists(dir / ".hidden.txt"));
+  EXPECT_TRUE(fs::exists(dir / "map.tmp-5-0.bin"));
 }
 
 }  // namespace

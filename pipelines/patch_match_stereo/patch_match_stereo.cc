@@ -323,6 +323,51 @@ double PeakRssGb() {
   return usage.ru_maxrss / (1024.0 * 1024.0);  // KiB on Linux
 }
 
+// stereo/mvs2_records/NAME.txt: the keys of the inputs that made a reference's maps ("raw=..." for the
+// photometric maps, "geometric=..." for the geometric ones), written after the maps. A rerun keeps maps only
+// under the same keys, so maps made with other weights, planes, sources, cameras, depth ranges, images, masks or
+// filter settings (or by another program) are recomputed.
+std::string RecordPath(const std::string& ws, const std::string& name) {
+  return (fs::path(ws) / "stereo" / "mvs2_records" / (name + ".txt")).string();
+}
+
+struct MapRecord {
+  std::string raw, geometric;
+};
+
+MapRecord ReadMapRecord(const std::string& path) {
+  MapRecord record;
+  if (!fs::is_regular_file(path)) return record;
+  std::istringstream lines(ReadFile(path));
+  std::string line;
+  while (std::getline(lines, line)) {
+    if (line.rfind("raw=", 0) == 0) record.raw = line.substr(4);
+    if (line.rfind("geometric=", 0) == 0) record.geometric = line.substr(10);
+  }
+  return record;
+}
+
+void WriteMapRecord(const std::string& path, const MapRecord& record) {
+  CreateDirectories(fs::path(path).parent_path().string());
+  WriteTextFileAtomic(path, "raw=" + record.raw + "\ngeometric=" + record.geometric + "\n");
+}
+
+std::string FileHash(const std::string& path) {
+  return fs::is_regular_file(path) ? HexDigest(Fnv1a64(ReadFile(path))) : "none";
+}
+
+// What a reference's photometric maps depend on.
+std::string RawKey(const View& view, const std::vector<std::string>& source_names, const std::string& network_key,
+                   const std::string& image_hash, const std::string& mask_hash) {
+  std::ostringstream key;
+  key << network_key << "|camera " << view.camera.ToString() << "|pose " << FormatExact(view.pose.q[0]) << " "
+      << FormatExact(view.pose.q[1]) << " " << FormatExact(view.pose.q[2]) << " " << FormatExact(view.pose.q[3])
+      << " " << FormatExact(view.pose.t[0]) << " " << FormatExact(view.pose.t[1]) << " " << FormatExact(view.pose.t[2])
+      << "|range " << FormatExact(view.depth_min) << " " << FormatExact(view.depth_max) << "|sources "
+      << JoinStrings(source_names, ",") << "|image " << image_hash << "|mask " << mask_hash;
+  return HexDigest(Fnv1a64(key.str()));
+}
+
 }  // namespace
 
 PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& options) {
@@ -414,27 +459,12 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
   MVS2_CHECK(!references.empty(), ws << ": no image has a neighbour view to match against");
 
   const bool write_graph = colmap_options.write_consistency_graph && options.geom_consistency;
-  std::vector<int> raw_todo, geometric_todo;
-  for (const int v : references) {
-    const std::string& name = views[v].name;
-    const bool raw_done = !options.overwrite && AllExist(RawMapPaths(ws, name));
-    const bool geometric_done =
-        !options.geom_consistency || (raw_done && AllExist(GeometricMapPaths(ws, name, write_graph)));
-    if (!raw_done) raw_todo.push_back(v);
-    if (!geometric_done) geometric_todo.push_back(v);
-    if (raw_done && geometric_done) ++summary.num_resumed;
-  }
-  summary.num_images = static_cast<int>(references.size());
-  if (summary.num_resumed > 0 && log != nullptr) {
-    *log << "patch_match_stereo: " << summary.num_resumed << " of " << references.size()
-         << " images already have all their maps (resumed; --overwrite recomputes them)" << std::endl;
-  }
 
-  // Masks of the images whose maps this run computes, checked before the network starts.
+  // Masks, checked before the network starts.
   std::vector<std::string> mask_paths(views.size());
   if (!options.mask_path.empty()) {
     MVS2_CHECK(fs::is_directory(options.mask_path), options.mask_path << ": the --mask_path folder does not exist");
-    for (const int v : raw_todo) {
+    for (const int v : references) {
       const std::string path = (fs::path(options.mask_path) / (views[v].name + ".png")).string();
       if (fs::is_regular_file(path)) {
         mask_paths[v] = path;
@@ -445,10 +475,61 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
                       << "' (--mask_path; --PatchMatchStereo.allow_missing_files 1 leaves such images unmasked)");
       warn(views[v].name + ": no mask " + path + ", left unmasked (--PatchMatchStereo.allow_missing_files)");
     }
-    if (raw_todo.size() < references.size()) {
-      warn("--mask_path applies to the maps computed by this run: " + std::to_string(references.size() - raw_todo.size()) +
-           " images keep the photometric maps they have (--overwrite recomputes them)");
-    }
+  }
+
+  // The keys of every reference's inputs (stereo/mvs2_records): maps are kept only where they match.
+  std::ostringstream network_key;
+  network_key << "weights " << HexDigest(Fnv1a64(ReadFile(weights))) << "|planes " << options.num_depths << "|views "
+              << options.num_views << "|adapt " << options.adapt_iters << " seed "
+              << (settings.adapt_seed ? std::to_string(*settings.adapt_seed) : "default");
+  std::vector<std::string> raw_keys(views.size());
+  for (const int v : references) {
+    std::vector<std::string> sources;
+    for (const int n : views[v].neighbors) sources.push_back(views[n].name);
+    raw_keys[v] = RawKey(views[v], sources, network_key.str(),
+                         FileHash((fs::path(ws) / "images" / views[v].name).string()),
+                         mask_paths[v].empty() ? "none" : FileHash(mask_paths[v]));
+  }
+  std::ostringstream filter_key;
+  const network::ConsistencyOptions& c = settings.consistency;
+  filter_key << FormatExact(c.depth_tau) << " " << FormatExact(c.pixel_tau) << " " << c.bilinear << " "
+             << c.min_consistent_views << " " << FormatExact(c.min_triangulation_angle_deg) << " graph " << write_graph;
+  std::vector<std::string> geometric_keys(views.size());
+  for (const int v : references) {
+    std::string key = filter_key.str() + "|" + raw_keys[v];
+    for (const int n : views[v].neighbors) key += "|" + (raw_keys[n].empty() ? std::string("source") : raw_keys[n]);
+    geometric_keys[v] = HexDigest(Fnv1a64(key));
+  }
+
+  std::vector<int> raw_todo, geometric_todo;
+  int stale = 0;
+  std::vector<MapRecord> records(views.size());
+  for (const int v : references) {
+    const std::string& name = views[v].name;
+    records[v] = ReadMapRecord(RecordPath(ws, name));
+    const bool raw_exist = AllExist(RawMapPaths(ws, name));
+    const bool raw_done = !options.overwrite && raw_exist && records[v].raw == raw_keys[v];
+    const bool geometric_exist = AllExist(GeometricMapPaths(ws, name, write_graph));
+    const bool geometric_done = !options.geom_consistency ||
+                                (raw_done && geometric_exist && records[v].geometric == geometric_keys[v]);
+    if (!options.overwrite && ((raw_exist && !raw_done) || (raw_done && geometric_exist && !geometric_done))) ++stale;
+    if (!raw_done) raw_todo.push_back(v);
+    if (!geometric_done) geometric_todo.push_back(v);
+    if (raw_done && geometric_done) ++summary.num_resumed;
+  }
+  summary.num_images = static_cast<int>(references.size());
+  summary.num_stale = stale;
+  if (summary.num_resumed > 0 && log != nullptr) {
+    *log << "patch_match_stereo: " << summary.num_resumed << " of " << references.size()
+         << " images already have all their maps from the same inputs and options (resumed; --overwrite recomputes "
+            "them)"
+         << std::endl;
+  }
+  if (stale > 0 && log != nullptr) {
+    *log << "patch_match_stereo: " << stale << " of " << references.size()
+         << " images have maps made from other inputs or options (weights, planes, sources, cameras, depth range, "
+            "image, mask or filter; or by another program): recomputing them"
+         << std::endl;
   }
 
   for (const char* dir : {"depth_maps", "normal_maps", "confidence_maps", "occlusion_maps"}) {
@@ -490,6 +571,9 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
                                NormalsFromDepth(result.depth, views[v].camera));
         // Written last: its presence marks the first pass of this image as complete.
         WriteMap(ConfidencePath(ws, name), result.confidence);
+        records[v].raw = raw_keys[v];
+        records[v].geometric.clear();
+        WriteMapRecord(RecordPath(ws, name), records[v]);
       });
     }
     if (!geometric_todo.empty()) {
@@ -526,6 +610,9 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kNormal, "geometric"),
                                NormalsFromDepth(result.depth, views[v].camera));
         WriteMap(OcclusionPath(ws, name), result.occlusion);
+        records[v].raw = raw_keys[v];
+        records[v].geometric = geometric_keys[v];
+        WriteMapRecord(RecordPath(ws, name), records[v]);
       });
     }
     const network::SceneInferenceStats& stats = inference.stats();

@@ -12,7 +12,10 @@
 //   stereo/consistency_graphs/NAME.geometric.bin   with --PatchMatchStereo.write_consistency_graph 1 (COLMAP's
 //                                            format: colmap_plugin/consistency_graph.h)
 // plus stereo/fusion.cfg. Every map has the size of the workspace image (or of its downscaled copy under
-// max_image_size, as COLMAP does). All writes are atomic; a rerun skips references whose maps all exist.
+// max_image_size, as COLMAP does). All writes are atomic. stereo/mvs2_records/NAME.txt, written after a reference's
+// maps, holds the keys of what made them (weights, planes, views, adaptation, camera, pose, depth range, sources,
+// image and mask contents, filter settings): a rerun keeps the maps whose keys match and recomputes the others,
+// saying how many.
 //
 // Every option of COLMAP 3.8's `colmap patch_match_stereo` is accepted (ColmapPatchMatchOptions): those that mean
 // something to the network are honoured, the patch-match parameters are ignored with one warning each; the
@@ -130,7 +133,8 @@ PatchMatchStereoSettings ResolvePatchMatchStereoOptions(const PatchMatchStereoOp
 
 struct PatchMatchStereoSummary {
   int num_images = 0;                 // references processed (including resumed ones)
-  int num_resumed = 0;                // references whose maps already existed
+  int num_resumed = 0;                // references whose maps already existed, from the same inputs and options
+  int num_stale = 0;                  // references whose maps existed but came from other inputs or options
   std::vector<std::string> skipped;   // "NAME: reason" (no neighbours, missing image file, ...)
   // Each printed as "patch_match_stereo: warning: LINE": the settings' warnings, images left unmasked, ...
   std::vector<std::string> warnings;

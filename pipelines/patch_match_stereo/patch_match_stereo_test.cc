@@ -15,6 +15,8 @@
 #include "colmap_plugin/consistency_graph.h"
 #include "colmap_plugin/dense_io.h"
 #include "colmap_plugin/sparse_model.h"
+#include "colmap_plugin/view_selection.h"
+#include "colmap_plugin/sparse_model.h"
 #include "core/error.h"
 #include "core/file_io.h"
 #include "network/checkpoint.h"
@@ -180,6 +182,51 @@ TEST_F(PatchMatchStereoTest, RerunResumesAndOverwriteRecomputes) {
   overwrite.overwrite = true;
   EXPECT_EQ(RunPatchMatchStereo(overwrite).num_resumed, 0);
   EXPECT_NE(fs::last_write_time(kept), kept_time);
+}
+
+// A rerun keeps only the maps made from the same inputs and options (stereo/mvs2_records): other planes, a
+// changed photo or maps without a record (another program's, an older version's) are recomputed.
+TEST_F(PatchMatchStereoTest, RerunWithOtherOptionsOrInputsRecomputesWhatChanged) {
+  const std::string ws = MakeWorkspace("stale");
+  const PatchMatchStereoSummary first = RunPatchMatchStereo(Options(ws));
+  ASSERT_EQ(first.num_images, 6);
+  EXPECT_EQ(first.num_stale, 0);
+  const std::vector<std::string> names = colmap::ReadFusionConfig(ws + "/stereo/fusion.cfg");
+  const DepthMap original = colmap::ReadDepthMap(MapsOf(ws, names[0])[0]);
+
+  PatchMatchStereoOptions planes = Options(ws);
+  planes.num_depths = 12;  // the checkpoint's are 8
+  const PatchMatchStereoSummary other = RunPatchMatchStereo(planes);
+  EXPECT_EQ(other.num_resumed, 0);
+  EXPECT_EQ(other.num_stale, 6);
+  EXPECT_NE(colmap::ReadDepthMap(MapsOf(ws, names[0])[0]).data(), original.data());
+  const PatchMatchStereoSummary back = RunPatchMatchStereo(Options(ws));
+  EXPECT_EQ(back.num_stale, 6);
+  EXPECT_EQ(colmap::ReadDepthMap(MapsOf(ws, names[0])[0]).data(), original.data());
+
+  // One photo changed: its maps, and the geometric maps of the references that use it as a source.
+  const colmap::Reconstruction model = colmap::ReadSparseModel(ws + "/sparse");
+  const colmap::WorkspaceViewSelection selection = colmap::SelectWorkspaceViews(ws, colmap::ViewSelectionOptions());
+  const int changed = model.FindImageByName(names[2]);
+  ASSERT_GE(changed, 0);
+  int users = 0;
+  for (size_t v = 0; v < selection.neighbors.size(); ++v) {
+    if (static_cast<int>(v) == changed) continue;
+    for (const int n : selection.neighbors[v]) users += n == changed;
+  }
+  RgbImage photo = colmap::ReadImage(ws + "/images/" + names[2]);
+  for (int c = 0; c < photo.width(); ++c) photo.at(0, c, 0) = static_cast<uint8_t>(255 - photo.at(0, c, 0));
+  colmap::WriteImage(ws + "/images/" + names[2], photo);
+  const PatchMatchStereoSummary after_photo = RunPatchMatchStereo(Options(ws));
+  EXPECT_EQ(after_photo.num_stale, 1 + users);
+  EXPECT_EQ(after_photo.num_resumed, 6 - 1 - users);
+
+  // Maps without records: recomputed.
+  fs::remove_all(ws + "/stereo/mvs2_records");
+  const PatchMatchStereoSummary unrecorded = RunPatchMatchStereo(Options(ws));
+  EXPECT_EQ(unrecorded.num_resumed, 0);
+  EXPECT_EQ(unrecorded.num_stale, 6);
+  EXPECT_EQ(RunPatchMatchStereo(Options(ws)).num_resumed, 6);
 }
 
 TEST_F(PatchMatchStereoTest, MaxImageSizeAndPhotometricOnly) {

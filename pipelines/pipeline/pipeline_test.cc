@@ -269,6 +269,55 @@ TEST_F(PipelineTest, AKilledRunLeavesNothingARerunTrusts) {
   EXPECT_EQ(ReadBytes(out + "/fused.ply.vis"), ReadBytes(reference + "/fused.ply.vis"));
 }
 
+// --overwrite takes OUT's lock before it removes anything: a pipeline still running there keeps its work (and
+// its lock), and the second run stops with one line.
+TEST_F(PipelineTest, OverwriteNeverRemovesTheWorkOfARunningPipeline) {
+  test::TempDir tmp;
+  const std::string out = tmp / "out";
+  CopyFolder(Reference(), out);
+  CopyFolder(Scene("images"), tmp / "other");
+  fs::remove(tmp / "other/0006.png");  // other photos: --overwrite would replace the reconstruction
+  FileLock running(out + "/.mvs2/lock");  // what a running mvs2-pipeline holds
+  ASSERT_TRUE(running.TryLock());
+  ExpectOneLineError(FromSparse(tmp / "other", out, "--overwrite"), "another mvs2-pipeline is running in this folder");
+  for (const char* file : {"fused.ply", "fused.ply.vis", "report.html", ".mvs2/depth.done", ".mvs2/lock"}) {
+    EXPECT_TRUE(fs::exists(fs::path(out) / file)) << file;
+  }
+}
+
+// Depth maps are in the cameras' frames: another --align_to (here a model scaled by 2) recomputes them, even
+// from the maps of an interrupted run, which are reused only under the same alignment.
+TEST_F(PipelineTest, AnotherAlignmentRecomputesTheDepthMaps) {
+  test::TempDir tmp;
+  colmap::Reconstruction scaled = colmap::ReadSparseModel(Scene("sparse"));
+  for (colmap::Image& image : scaled.images) image.pose = Pose::FromCenter(image.pose.R(), 2.0 * image.pose.center());
+  for (colmap::Point3D& point : scaled.points3D) point.xyz *= 2.0;
+  colmap::WriteSparseModel(scaled, tmp / "scaled", colmap::ModelFormat::kBinary);
+  const std::string out = tmp / "out";
+  const test::CommandResult first = FromSparse(Scene("images"), out, "--align_to " + Quote(Scene("sparse")));
+  ASSERT_EQ(first.exit_code, 0) << first.output;
+  const std::string map = colmap::MapPath(out, "0001.png", colmap::MapKind::kDepth, "photometric");
+  const DepthMap before = colmap::ReadDepthMap(map);
+  // As an interrupted depth stage leaves it: maps there, no record of the stage.
+  fs::remove(out + "/.mvs2/depth.done");
+  const test::CommandResult second = FromSparse(Scene("images"), out, "--align_to " + Quote(tmp / "scaled"));
+  ASSERT_EQ(second.exit_code, 0) << second.output;
+  EXPECT_NE(second.output.find("align: done in"), std::string::npos) << second.output;
+  EXPECT_NE(second.output.find("depth: done in"), std::string::npos) << second.output;
+  EXPECT_EQ(second.output.find("resumed"), std::string::npos) << second.output;
+  const DepthMap after = colmap::ReadDepthMap(map);
+  double ratio = 0;
+  int n = 0;
+  for (size_t p = 0; p < before.data().size(); ++p) {
+    if (before.data()[p] > 0 && after.data()[p] > 0) {
+      ratio += after.data()[p] / before.data()[p];
+      ++n;
+    }
+  }
+  ASSERT_GT(n, 1000);
+  EXPECT_NEAR(ratio / n, 2.0, 0.1);  // the depths of the scaled frame
+}
+
 TEST_F(PipelineTest, AFolderOfOtherPhotosIsRefusedUnlessOverwrite) {
   test::TempDir tmp;
   const std::string out = tmp / "out";

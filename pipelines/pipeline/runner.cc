@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <iomanip>
+#include <memory>
 #include <optional>
 #include <set>
 
@@ -137,12 +138,13 @@ std::string Pipeline::FingerprintPhotos(std::vector<std::string>* images, std::v
   return HexDigest(hash);
 }
 
-void Pipeline::PrepareOutput(const std::string& fingerprint) {
+void Pipeline::PrepareOutput(const std::string& fingerprint, std::unique_ptr<FileLock>* lock) {
   const fs::path out(out_);
   const fs::path input_record = out / ".mvs2" / "input";
   std::error_code ec;
   if (fs::exists(out) && !fs::is_directory(out)) MVS2_THROW(out_ << ": exists and is not a folder");
   const bool empty = !fs::exists(out) || fs::is_empty(out, ec);
+  bool replace = false;
   if (!empty) {
     std::string recorded;
     if (fs::is_regular_file(input_record)) {
@@ -157,10 +159,27 @@ void Pipeline::PrepareOutput(const std::string& fingerprint) {
                                            : "holds a reconstruction of other photos (fingerprint " + recorded +
                                                  ", these photos " + fingerprint + ")")
                       << "; pass --overwrite to replace it, or choose another output folder");
-      log() << "mvs2-pipeline: --overwrite: removing the previous reconstruction in " << out_ << std::endl;
-      for (const char* name : kOwnedPaths) RemoveAll(out / name);
+      replace = true;
     }
   }
+  // The folder's lock before anything is removed: --overwrite must not pull the work of a running pipeline away
+  // from under it (nor its lock, which would let a third one in).
+  CreateDirectories((out / ".mvs2").string());
+  *lock = std::make_unique<FileLock>((out / ".mvs2" / "lock").string());
+  MVS2_CHECK((*lock)->TryLock(),
+             out_ << ": another mvs2-pipeline is running in this folder (" << (*lock)->path() << " is locked)");
+  if (replace) {
+    log() << "mvs2-pipeline: --overwrite: removing the previous reconstruction in " << out_ << std::endl;
+    for (const char* name : kOwnedPaths) {
+      if (std::string(name) != ".mvs2") RemoveAll(out / name);
+    }
+    for (const auto& entry : fs::directory_iterator(out / ".mvs2")) {
+      if (entry.path().filename() != "lock") RemoveAll(entry.path());
+    }
+  }
+  // Temporary files of writers that were killed (the lock says no other pipeline is writing here).
+  const size_t stale = RemoveStaleTemporaries(out_);
+  if (stale > 0) log() << "mvs2-pipeline: removed " << stale << " temporary file(s) of an interrupted run" << std::endl;
   CreateDirectories((out / ".mvs2" / "logs").string());
   WriteTextFileAtomic(input_record.string(),
                       "fingerprint=" + fingerprint + "\nimage_path=" + fs::absolute(options_.image_path).string() + "\n");
@@ -178,10 +197,8 @@ PipelineSummary Pipeline::Run() {
   CheckOptions();
   const std::string fingerprint = FingerprintPhotos(&images_, &summary_.skipped_files);
   summary_.num_input_images = static_cast<int>(images_.size());
-  PrepareOutput(fingerprint);
-  FileLock lock((fs::path(out_) / ".mvs2" / "lock").string());
-  MVS2_CHECK(lock.TryLock(),
-             out_ << ": another mvs2-pipeline is running in this folder (" << lock.path() << " is locked)");
+  std::unique_ptr<FileLock> lock;
+  PrepareOutput(fingerprint, &lock);
   if (!summary_.skipped_files.empty()) {
     Note("skipped " + std::to_string(summary_.skipped_files.size()) + " non-image file(s) in " + options_.image_path +
          ": " + JoinStrings(summary_.skipped_files, ", ", 20));
@@ -260,7 +277,11 @@ PipelineSummary Pipeline::Run() {
                      {"num_views", std::to_string(p.num_views)},
                      {"device", options_.device},
                      {"adapt_iters", std::to_string(options_.adapt_iters)},
-                     {"masks_hash", masks_hash}},
+                     {"masks_hash", masks_hash},
+                     // Depth maps are in the cameras' frames: another alignment (a similarity with a scale)
+                     // makes them stale, so the maps of an interrupted run are reused only under the same one.
+                     {"align_to", options_.align_to.empty() ? "" : fs::absolute(options_.align_to).string()},
+                     {"reference_hash", reference_hash}},
                     [this](StageRecord* r) { RunDepthStage(r); },
                     [this](const StageRecord& r) { summary_.num_depth_maps = std::atoi(r.results.at("depth_maps").c_str()); },
                     [this, needed, view_pixels]() {

@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <functional>
+#include <memory>
 #include <iostream>
 #include <sstream>
 #include <string>
@@ -14,6 +15,7 @@
 #include <Eigen/Geometry>
 
 #include "colmap_plugin/colmap_runner.h"
+#include "core/file_io.h"
 #include "pipelines/pipeline/pipeline.h"
 #include "pipelines/pipeline/stage_record.h"
 
@@ -46,7 +48,9 @@ class Pipeline {
   };
 
   void CheckOptions();
-  void PrepareOutput(const std::string& fingerprint);
+  // Checks OUT against the photos, takes OUT's lock (into `lock`) and only then, with --overwrite, removes the
+  // previous reconstruction.
+  void PrepareOutput(const std::string& fingerprint, std::unique_ptr<FileLock>* lock);
   std::string FingerprintPhotos(std::vector<std::string>* images, std::vector<std::string>* others);
   void CheckImages(StageRecord* record);
   void RestoreCheck(const StageRecord& record);
