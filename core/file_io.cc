@@ -51,6 +51,27 @@ void RemoveQuietly(const std::string& path) {
   fs::remove(path, ec);
 }
 
+// Writes the stream of `writer` to `tmp` flushed to disk, not renamed; throws naming `path`.
+void WriteTemporary(const std::string& tmp, const std::string& path, const std::function<void(std::ostream&)>& writer) {
+  std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+  MVS2_CHECK(out.is_open(), path << ": cannot open for writing: " << std::strerror(errno));
+  writer(out);
+  out.flush();
+  MVS2_CHECK(out.good(), path << ": write failed (disk full?)");
+  out.close();
+  MVS2_CHECK(!out.fail(), path << ": closing the written file failed (disk full?)");
+  SyncFile(tmp, path);
+}
+
+void RenameInto(const std::string& tmp, const std::string& path) {
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    RemoveQuietly(tmp);
+    MVS2_THROW(path << ": cannot move the written file into place: " << ec.message());
+  }
+}
+
 void CommitTemporary(const std::string& tmp, const std::string& path) {
   try {
     SyncFile(tmp, path);
@@ -58,12 +79,7 @@ void CommitTemporary(const std::string& tmp, const std::string& path) {
     RemoveQuietly(tmp);
     throw;
   }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) {
-    RemoveQuietly(tmp);
-    MVS2_THROW(path << ": cannot move the written file into place: " << ec.message());
-  }
+  RenameInto(tmp, path);
 }
 
 }  // namespace
@@ -80,18 +96,12 @@ std::string TemporaryPathFor(const std::string& path) {
 void WriteFileAtomic(const std::string& path, const std::function<void(std::ostream&)>& writer) {
   const std::string tmp = TemporaryPathFor(path);
   try {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    MVS2_CHECK(out.is_open(), path << ": cannot open for writing: " << std::strerror(errno));
-    writer(out);
-    out.flush();
-    MVS2_CHECK(out.good(), path << ": write failed (disk full?)");
-    out.close();
-    MVS2_CHECK(!out.fail(), path << ": closing the written file failed (disk full?)");
+    WriteTemporary(tmp, path, writer);
   } catch (...) {
     RemoveQuietly(tmp);
     throw;
   }
-  CommitTemporary(tmp, path);
+  RenameInto(tmp, path);
 }
 
 void WriteFileAtomicPath(const std::string& path, const std::function<void(const std::string&)>& writer) {
@@ -112,18 +122,6 @@ void WriteTextFileAtomic(const std::string& path, const std::string& contents) {
 }
 
 namespace {
-
-// Writes the stream of `writer` to `tmp` (no rename); throws naming `path`.
-void WriteTemporary(const std::string& tmp, const std::string& path, const std::function<void(std::ostream&)>& writer) {
-  std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-  MVS2_CHECK(out.is_open(), path << ": cannot open for writing: " << std::strerror(errno));
-  writer(out);
-  out.flush();
-  MVS2_CHECK(out.good(), path << ": write failed (disk full?)");
-  out.close();
-  MVS2_CHECK(!out.fail(), path << ": closing the written file failed (disk full?)");
-  SyncFile(tmp, path);
-}
 
 // The journal: one "TMP\tTARGET" line per file, then "end".
 std::vector<std::pair<std::string, std::string>> ReadJournal(const std::string& journal, bool* complete) {
