@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <csetjmp>
 #include <cstdarg>
 #include <cstdint>
@@ -29,9 +30,11 @@ constexpr long long kMaxDimension = 1 << 20;
 constexpr long long kMaxPixels = 1LL << 30;
 
 void CheckSize(const std::string& path, const char* format, long long width, long long height) {
-  MVS2_CHECK(width > 0 && height > 0 && width <= kMaxDimension && height <= kMaxDimension &&
-                 width * height <= kMaxPixels,
-             path << ": cannot decode " << format << " (image size " << width << "x" << height << " is not valid)");
+  if (width > 0 && height > 0 && width <= kMaxDimension && height <= kMaxDimension && width * height <= kMaxPixels) {
+    return;
+  }
+  MVS2_THROW(path << ": cannot decode " << format << " (image size " << width << "x" << height
+                  << " is not valid: at most " << kMaxDimension << " pixels a side and " << kMaxPixels << " in all)");
 }
 
 // OpenCV's fixed-point grey weights (imgcodecs utils.cpp, icvCvt_BGR2Gray_8u_C3C1R), rounded.
@@ -524,21 +527,280 @@ std::string EncodePnm(const uint8_t* pixels, int width, int height, int channels
   return header + std::string(reinterpret_cast<const char*>(pixels), static_cast<size_t>(width) * height * channels);
 }
 
+// ---------------------------------------------------------------------------------------------------- bounds
+//
+// A header is checked against the bytes that follow it before anything is allocated: a codec cannot expand
+// its data beyond a fixed ratio, so a file of N bytes holds at most about ratio * N bytes of samples, whatever
+// its header says. The ratios are the codecs' worst cases, so every real file passes:
+//   deflate (PNG, TIFF's deflate): a 258-byte match coded in 2 bits, 1032:1.
+//   JPEG (Huffman): every 8x8 block of the component with the largest horizontal sampling factor costs at least
+//     one bit (a DC code; AC bands may be skipped with end-of-band runs), and that component has at least one
+//     block per 8x32 pixels, so at most 2048 pixels per byte. Arithmetic coding can code a flat block in a
+//     fraction of a bit, so it gets a generous 65536 pixels per byte, which still bounds a 100-byte file.
+//   TIFF: uncompressed 1:1, PackBits 64:1, LZW (12-bit codes of strings up to 4096 bytes) 4096:1, JPEG as
+//     above, other codecs (CCITT, LZMA, ZSTD, ...) a generous 32768:1.
+//   BMP BI_RGB and binary PGM/PPM: the raw samples must be present (the decoders check it exactly).
+
+constexpr double kDeflateRatio = 1032;
+constexpr double kJpegPixelsPerByte = 2048;
+constexpr double kArithmeticJpegPixelsPerByte = 65536;
+constexpr double kLzwRatio = 4096;
+constexpr double kPackBitsRatio = 64;
+constexpr double kOtherTiffRatio = 32768;
+// Headers, tables and palettes that carry no samples.
+constexpr double kSlackBytes = 4096;
+
+std::string HumanBytes(double bytes) {
+  char text[64];
+  if (bytes >= 1e9) {
+    std::snprintf(text, sizeof(text), "%.1f GB", bytes / 1e9);
+  } else if (bytes >= 1e6) {
+    std::snprintf(text, sizeof(text), "%.1f MB", bytes / 1e6);
+  } else if (bytes >= 1e3) {
+    std::snprintf(text, sizeof(text), "%.1f KB", bytes / 1e3);
+  } else {
+    std::snprintf(text, sizeof(text), "%.0f bytes", bytes);
+  }
+  return text;
+}
+
+// What a header says: `stored_bytes` of samples (the codec's input before compression) that the file's
+// `file_bytes` must be able to hold at `ratio`.
+struct HeaderClaim {
+  ImageHeader header;
+  bool parsed = false;  // false: the header could not be read; the decoder reports why
+  double stored_bytes = 0;
+  double ratio = 1;
+  double slack = kSlackBytes;  // 0 where the exact size is known
+};
+
+void CheckClaim(const std::string& path, const HeaderClaim& claim, size_t file_bytes, int channels) {
+  const ImageHeader& h = claim.header;
+  CheckSize(path, h.format.c_str(), h.width, h.height);
+  if (claim.stored_bytes <= claim.ratio * static_cast<double>(file_bytes) + claim.slack) return;
+  MVS2_THROW(path << ": cannot decode " << h.format << ": header says " << h.width << "x" << h.height << " ("
+                  << HumanBytes(static_cast<double>(h.width) * h.height * channels) << " of pixels), more than a "
+                  << file_bytes << "-byte file can hold");
+}
+
+uint32_t Be32(const std::string& d, size_t pos) {
+  return static_cast<uint32_t>(static_cast<uint8_t>(d[pos])) << 24 |
+         static_cast<uint32_t>(static_cast<uint8_t>(d[pos + 1])) << 16 |
+         static_cast<uint32_t>(static_cast<uint8_t>(d[pos + 2])) << 8 | static_cast<uint8_t>(d[pos + 3]);
+}
+
+HeaderClaim ClaimPng(const std::string& d) {
+  HeaderClaim claim;
+  claim.header.format = "PNG";
+  if (d.size() < 8 + 8 + 13 || d.compare(12, 4, "IHDR") != 0) return claim;
+  claim.header.width = static_cast<long long>(Be32(d, 16));
+  claim.header.height = static_cast<long long>(Be32(d, 20));
+  const int bit_depth = static_cast<uint8_t>(d[24]);
+  const int colour_type = static_cast<uint8_t>(d[25]);
+  const int samples = colour_type == 2 ? 3 : colour_type == 4 ? 2 : colour_type == 6 ? 4 : 1;
+  // The filtered rows deflate compresses hold at least every pixel's bits (interlacing only adds filter bytes).
+  claim.stored_bytes = static_cast<double>(claim.header.width) * claim.header.height * samples * bit_depth / 8;
+  claim.ratio = kDeflateRatio;
+  claim.parsed = true;
+  return claim;
+}
+
+HeaderClaim ClaimJpeg(const std::string& d) {
+  HeaderClaim claim;
+  claim.header.format = "JPEG";
+  auto byte = [&](size_t i) { return static_cast<uint8_t>(d[i]); };
+  size_t pos = 2;
+  while (pos + 4 <= d.size()) {
+    if (byte(pos) != 0xFF) return claim;
+    while (pos < d.size() && byte(pos) == 0xFF) ++pos;
+    if (pos + 3 > d.size()) return claim;
+    const uint8_t marker = byte(pos++);
+    if (marker == 0x01 || (marker >= 0xD0 && marker <= 0xD7)) continue;
+    if (marker == 0xD9 || marker == 0xDA) return claim;  // no frame header before the scans
+    const size_t length = (size_t(byte(pos)) << 8) | byte(pos + 1);
+    const bool sof = marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 && marker != 0xCC;
+    if (sof) {
+      if (length < 8 || pos + 7 > d.size()) return claim;
+      claim.header.height = (static_cast<long long>(byte(pos + 3)) << 8) | byte(pos + 4);
+      claim.header.width = (static_cast<long long>(byte(pos + 5)) << 8) | byte(pos + 6);
+      if (claim.header.height == 0) return claim;  // the height comes later (DNL), which libjpeg refuses
+      const bool arithmetic = marker >= 0xC9;
+      claim.stored_bytes = static_cast<double>(claim.header.width) * claim.header.height;
+      claim.ratio = arithmetic ? kArithmeticJpegPixelsPerByte : kJpegPixelsPerByte;
+      claim.parsed = true;
+      return claim;
+    }
+    if (length < 2) return claim;
+    pos += length;
+  }
+  return claim;
+}
+
+// libtiff on the bytes already read, for the header only.
+struct TiffMemory {
+  const std::string* data;
+  toff_t pos = 0;
+};
+tmsize_t TiffMemoryRead(thandle_t h, void* out, tmsize_t size) {
+  auto* m = static_cast<TiffMemory*>(h);
+  if (size < 0 || m->pos >= m->data->size()) return 0;
+  const size_t n = std::min<size_t>(static_cast<size_t>(size), m->data->size() - m->pos);
+  std::memcpy(out, m->data->data() + m->pos, n);
+  m->pos += n;
+  return static_cast<tmsize_t>(n);
+}
+tmsize_t TiffMemoryWrite(thandle_t, void*, tmsize_t) { return -1; }
+toff_t TiffMemorySeek(thandle_t h, toff_t offset, int whence) {
+  auto* m = static_cast<TiffMemory*>(h);
+  const toff_t base = whence == SEEK_SET ? 0 : whence == SEEK_CUR ? m->pos : m->data->size();
+  m->pos = base + offset;
+  return m->pos;
+}
+int TiffMemoryClose(thandle_t) { return 0; }
+toff_t TiffMemorySize(thandle_t h) { return static_cast<TiffMemory*>(h)->data->size(); }
+int TiffMemoryMap(thandle_t, void**, toff_t*) { return 0; }
+void TiffMemoryUnmap(thandle_t, void*, toff_t) {}
+
+HeaderClaim ClaimTiff(const std::string& path, const std::string& d) {
+  HeaderClaim claim;
+  claim.header.format = "TIFF";
+  TiffMemory memory{&d};
+  std::string message;
+  TIFFOpenOptions* options = TIFFOpenOptionsAlloc();
+  TIFFOpenOptionsSetErrorHandlerExtR(options, TiffHandler, &message);
+  TIFFOpenOptionsSetWarningHandlerExtR(options, TiffIgnore, nullptr);
+  TIFF* tif = TIFFClientOpenExt(path.c_str(), "rm", &memory, TiffMemoryRead, TiffMemoryWrite, TiffMemorySeek,
+                                TiffMemoryClose, TiffMemorySize, TiffMemoryMap, TiffMemoryUnmap, options);
+  TIFFOpenOptionsFree(options);
+  if (tif == nullptr) return claim;
+  uint32_t width = 0, height = 0;
+  uint16_t bits = 1, samples = 1, compression = COMPRESSION_NONE;
+  TIFFGetField(tif, TIFFTAG_IMAGEWIDTH, &width);
+  TIFFGetField(tif, TIFFTAG_IMAGELENGTH, &height);
+  TIFFGetFieldDefaulted(tif, TIFFTAG_BITSPERSAMPLE, &bits);
+  TIFFGetFieldDefaulted(tif, TIFFTAG_SAMPLESPERPIXEL, &samples);
+  TIFFGetFieldDefaulted(tif, TIFFTAG_COMPRESSION, &compression);
+  TIFFClose(tif);
+  claim.header.width = width;
+  claim.header.height = height;
+  const double pixels = static_cast<double>(width) * height;
+  claim.stored_bytes = pixels * std::max<int>(samples, 1) * std::max<int>(bits, 1) / 8;
+  switch (compression) {
+    case COMPRESSION_NONE: claim.ratio = 1; break;
+    case COMPRESSION_PACKBITS: claim.ratio = kPackBitsRatio; break;
+    case COMPRESSION_LZW: claim.ratio = kLzwRatio; break;
+    case COMPRESSION_ADOBE_DEFLATE:
+    case COMPRESSION_DEFLATE: claim.ratio = kDeflateRatio; break;
+    case COMPRESSION_JPEG:
+    case COMPRESSION_OJPEG:
+      claim.stored_bytes = pixels;
+      claim.ratio = kJpegPixelsPerByte;
+      break;
+    default: claim.ratio = kOtherTiffRatio;
+  }
+  claim.parsed = true;
+  return claim;
+}
+
+HeaderClaim ClaimBmp(const std::string& d) {
+  HeaderClaim claim;
+  claim.header.format = "BMP";
+  if (d.size() < 34) return claim;
+  const uint32_t offset = Le32(d, 10);
+  const long long width = static_cast<int32_t>(Le32(d, 18));
+  const long long height = std::llabs(static_cast<int32_t>(Le32(d, 22)));
+  const int bpp = std::max<int>(Le16(d, 28), 1);
+  const uint32_t compression = Le32(d, 30);
+  claim.header.width = width;
+  claim.header.height = height;
+  if (compression == 0) {
+    // Uncompressed rows, 4-byte aligned, after the pixel data's offset: all must be there.
+    claim.stored_bytes = static_cast<double>((width * bpp + 31) / 32 * 4) * height + offset;
+    claim.ratio = 1;
+    claim.slack = 0;
+  } else {
+    // RLE and friends (OpenCV reads them): a delta escape skips up to 255x255 pixels in 4 bytes.
+    claim.stored_bytes = static_cast<double>(width) * height;
+    claim.ratio = 16384;
+  }
+  claim.parsed = true;
+  return claim;
+}
+
+HeaderClaim ClaimPnm(const std::string& d) {
+  HeaderClaim claim;
+  claim.header.format = "PGM/PPM";
+  const char kind = d[1];
+  size_t pos = 2;
+  long long values[3] = {0, 0, 255};
+  const int count = kind == '1' || kind == '4' ? 2 : 3;  // bitmaps have no maxval
+  for (int k = 0; k < count; ++k) {
+    while (pos < d.size() && (d[pos] == '#' || std::isspace(static_cast<unsigned char>(d[pos])))) {
+      if (d[pos] == '#') {
+        while (pos < d.size() && d[pos] != '\n') ++pos;
+      } else {
+        ++pos;
+      }
+    }
+    const size_t begin = pos;
+    while (pos < d.size() && pos - begin < 9 && std::isdigit(static_cast<unsigned char>(d[pos]))) ++pos;
+    if (pos == begin) return claim;
+    values[k] = std::atoll(d.substr(begin, pos - begin).c_str());
+  }
+  claim.header.width = values[0];
+  claim.header.height = values[1];
+  const double pixels = static_cast<double>(values[0]) * values[1];
+  const int samples = kind == '3' || kind == '6' ? 3 : 1;
+  if (kind == '5' || kind == '6') {
+    claim.stored_bytes = pixels * samples * (values[2] > 255 ? 2 : 1) + pos;
+  } else if (kind == '4') {
+    claim.stored_bytes = std::ceil(values[0] / 8.0) * values[1] + pos;
+  } else {
+    claim.stored_bytes = pixels * samples + pos;  // ASCII: at least a digit a sample
+  }
+  claim.ratio = 1;
+  claim.slack = 0;
+  claim.parsed = true;
+  return claim;
+}
+
+bool StartsWith(const std::string& data, const char* magic, size_t n) {
+  return data.size() >= n && std::memcmp(data.data(), magic, n) == 0;
+}
+
+bool IsTiff(const std::string& d) {
+  return StartsWith(d, "II*\0", 4) || StartsWith(d, "MM\0*", 4) || StartsWith(d, "II+\0", 4) ||
+         StartsWith(d, "MM\0+", 4);
+}
+
+HeaderClaim Claim(const std::string& path, const std::string& data) {
+  if (StartsWith(data, "\x89PNG\r\n\x1a\n", 8)) return ClaimPng(data);
+  if (StartsWith(data, "\xff\xd8\xff", 3)) return ClaimJpeg(data);
+  if (IsTiff(data)) return ClaimTiff(path, data);
+  if (StartsWith(data, "BM", 2)) return ClaimBmp(data);
+  if (data.size() >= 2 && data[0] == 'P' && data[1] >= '1' && data[1] <= '6') return ClaimPnm(data);
+  return HeaderClaim();
+}
+
 // ---------------------------------------------------------------------------------------------------- dispatch
 
 template <int C>
 Image8<C> ReadImageFile(const std::string& path) {
   MVS2_CHECK(std::filesystem::is_regular_file(path), path << ": image file does not exist");
   const std::string data = ReadWholeFile(path);
-  auto starts = [&](const char* magic, size_t n) { return data.size() >= n && std::memcmp(data.data(), magic, n) == 0; };
+  // BMP and PGM/PPM decoders check their exact sizes themselves, with their own messages.
+  if (StartsWith(data, "\x89PNG\r\n\x1a\n", 8) || StartsWith(data, "\xff\xd8\xff", 3) || IsTiff(data)) {
+    const HeaderClaim claim = Claim(path, data);
+    if (claim.parsed) CheckClaim(path, claim, data.size(), C);
+  }
   Image8<C> image;
-  if (starts("\x89PNG\r\n\x1a\n", 8)) {
+  if (StartsWith(data, "\x89PNG\r\n\x1a\n", 8)) {
     DecodePng(path, data, &image);
-  } else if (starts("\xff\xd8\xff", 3)) {
+  } else if (StartsWith(data, "\xff\xd8\xff", 3)) {
     DecodeJpeg(path, data, &image);
-  } else if (starts("II*\0", 4) || starts("MM\0*", 4) || starts("II+\0", 4) || starts("MM\0+", 4)) {
+  } else if (IsTiff(data)) {
     DecodeTiff(path, &image);
-  } else if (starts("BM", 2)) {
+  } else if (StartsWith(data, "BM", 2)) {
     DecodeBmp(path, data, &image);
   } else if (data.size() >= 2 && data[0] == 'P' && data[1] >= '1' && data[1] <= '6') {
     DecodePnm(path, data, &image);
@@ -582,6 +844,20 @@ void WriteImageFile(const std::string& path, const uint8_t* pixels, int width, i
 }  // namespace
 
 RgbImage ReadRgbImageFile(const std::string& path) { return ReadImageFile<3>(path); }
+
+ImageHeader ProbeImage(const std::string& path, const std::string& bytes) {
+  const HeaderClaim claim = Claim(path, bytes);
+  if (claim.header.format.empty()) return claim.header;
+  MVS2_CHECK(claim.parsed, path << ": cannot decode " << claim.header.format << " (truncated or corrupt header, "
+                                << bytes.size() << " bytes)");
+  CheckClaim(path, claim, bytes.size(), 3);
+  return claim.header;
+}
+
+ImageHeader ProbeImageFile(const std::string& path) {
+  MVS2_CHECK(std::filesystem::is_regular_file(path), path << ": image file does not exist");
+  return ProbeImage(path, ReadWholeFile(path));
+}
 
 Mask ReadGreyImageFile(const std::string& path) { return ReadImageFile<1>(path); }
 

@@ -15,6 +15,11 @@
 // Truncated or corrupt files are errors (never padded images): mvs2::Error with one line
 // "PATH: cannot decode PNG (libpng: <message>)" and the like.
 //
+// Headers are bounded before anything is allocated: besides at most 2^20 pixels a side and 2^30 in all, an
+// image must fit in its file at its codec's largest expansion (deflate 1032:1, Huffman JPEG 2048 pixels a
+// byte, uncompressed samples all present; image_codecs.cc lists them), else one line
+// "PATH: cannot decode PNG: header says 30000x30000 (2.7 GB of pixels), more than a 100-byte file can hold".
+//
 // Writing picks the format by the (case-insensitive) extension: .png, .jpg/.jpeg (quality 95), .tif/.tiff,
 // .bmp, .ppm, .pgm (grey); any other extension is an error. Writes are atomic (core/file_io.h).
 #pragma once
@@ -25,6 +30,19 @@
 
 namespace mvs2 {
 namespace colmap {
+
+// What a file's header says, read and bounded as above without decoding: for callers that decode with OpenCV
+// (which reads more formats, and whose errors do not name the file).
+struct ImageHeader {
+  std::string format;  // "PNG", "JPEG", "TIFF", "BMP", "PGM/PPM"; empty: a signature none of these has
+  long long width = 0;
+  long long height = 0;
+};
+// `bytes` are the whole file `path` (named in errors). An unknown signature returns an empty format: the caller
+// decides. A known one whose header is unreadable, out of the absolute limits or more than the file can hold
+// (counted as RGB pixels) throws mvs2::Error with one line naming the file.
+ImageHeader ProbeImage(const std::string& path, const std::string& bytes);
+ImageHeader ProbeImageFile(const std::string& path);
 
 // Colour images: grey files come back with R = G = B.
 RgbImage ReadRgbImageFile(const std::string& path);

@@ -11,8 +11,13 @@
 #include <string>
 #include <vector>
 
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 #include <png.h>
+#include <zlib.h>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
@@ -298,6 +303,217 @@ TEST_F(ImageCodecs, BadFilesGiveOneLineErrorsNamingTheFile) {
   EXPECT_NE(ErrorOf([&] { ReadImage(Path("rle.bmp")); }).find("compression BI_RLE8 is not supported"),
             std::string::npos);
   EXPECT_NE(ErrorOf([&] { ReadImage(Path("missing.png")); }).find("does not exist"), std::string::npos);
+}
+
+// ------------------------------------------------------------------------------------------------ bounds
+
+// The peak RSS growth (KB) while `f` runs, and its error: measured in a forked child, whose high-water mark
+// starts at the resident size it inherits, so earlier tests' peaks do not hide the growth.
+bool EndsWith(const std::string& s, const std::string& end) {
+  return s.size() >= end.size() && s.compare(s.size() - end.size(), end.size(), end) == 0 &&
+         s.find('\n') == std::string::npos;
+}
+
+struct Measured {
+  long grew_kb = -1;
+  std::string error;
+};
+Measured MeasureInChild(const std::function<void()>& f) {
+  int fds[2];
+  EXPECT_EQ(pipe(fds), 0);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    close(fds[0]);
+    rusage before{}, after{};
+    getrusage(RUSAGE_SELF, &before);
+    const std::string error = ErrorOf(f);
+    getrusage(RUSAGE_SELF, &after);
+    const std::string out = std::to_string(after.ru_maxrss - before.ru_maxrss) + "\n" + error;
+    if (write(fds[1], out.data(), out.size()) < 0) _exit(2);
+    _exit(0);
+  }
+  close(fds[1]);
+  std::string out;
+  char buffer[4096];
+  for (ssize_t n; (n = read(fds[0], buffer, sizeof(buffer))) > 0;) out.append(buffer, n);
+  close(fds[0]);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  Measured m;
+  const size_t eol = out.find('\n');
+  if (eol == std::string::npos) {
+    m.error = "(the child died, status " + std::to_string(status) + ")";
+    return m;
+  }
+  m.grew_kb = std::stol(out.substr(0, eol));
+  m.error = out.substr(eol + 1);
+  return m;
+}
+
+std::string PngChunk(const std::string& type, const std::string& data) {
+  std::string out;
+  for (int k = 3; k >= 0; --k) out += static_cast<char>(data.size() >> (8 * k));
+  const std::string body = type + data;
+  out += body;
+  const uint32_t crc = crc32(0, reinterpret_cast<const Bytef*>(body.data()), static_cast<uInt>(body.size()));
+  for (int k = 3; k >= 0; --k) out += static_cast<char>(crc >> (8 * k));
+  return out;
+}
+
+std::string Be32(uint32_t v) {
+  return {static_cast<char>(v >> 24), static_cast<char>(v >> 16), static_cast<char>(v >> 8), static_cast<char>(v)};
+}
+
+// A well-formed PNG (valid CRCs, a real zlib stream) whose IHDR claims width x height 8-bit RGB and whose
+// IDAT holds a few compressed zero rows: libpng accepts the header and only fails once the data runs out.
+std::string LyingPng(uint32_t width, uint32_t height, int colour_type = 2) {
+  std::string ihdr = Be32(width) + Be32(height);
+  ihdr += static_cast<char>(8);
+  ihdr += static_cast<char>(colour_type);
+  ihdr += std::string(3, '\0');
+  const std::string zeros(64, '\0');
+  std::string idat(compressBound(zeros.size()), '\0');
+  uLongf size = idat.size();
+  compress2(reinterpret_cast<Bytef*>(idat.data()), &size, reinterpret_cast<const Bytef*>(zeros.data()), zeros.size(), 9);
+  idat.resize(size);
+  return std::string("\x89PNG\r\n\x1a\n", 8) + PngChunk("IHDR", ihdr) + PngChunk("IDAT", idat) + PngChunk("IEND", "");
+}
+
+// An 8-bit grey TIFF of one strip, little-endian, written by hand: `strip` bytes follow the IFD.
+std::string HandTiff(uint32_t width, uint32_t height, uint16_t compression, const std::string& strip) {
+  struct Entry {
+    uint16_t tag, type;
+    uint32_t value;
+  };
+  const uint32_t strip_offset = 8 + 2 + 9 * 12 + 4;
+  const std::vector<Entry> entries = {{256, 4, width},       {257, 4, height},       {258, 3, 8},
+                                      {259, 3, compression}, {262, 3, 1},            {273, 4, strip_offset},
+                                      {277, 3, 1},           {278, 4, height},       {279, 4, uint32_t(strip.size())}};
+  std::string out("II*\0", 4);
+  auto le = [&](uint32_t v, int bytes) {
+    for (int k = 0; k < bytes; ++k) out += static_cast<char>(v >> (8 * k));
+  };
+  le(8, 4);
+  le(static_cast<uint32_t>(entries.size()), 2);
+  for (const Entry& e : entries) {
+    le(e.tag, 2);
+    le(e.type, 2);
+    le(1, 4);
+    le(e.value, e.type == 3 ? 2 : 4);
+    if (e.type == 3) le(0, 2);
+  }
+  le(0, 4);
+  return out + strip;
+}
+
+// The first baseline SOF of a JPEG, patched to claim width x height.
+std::string PatchJpegSize(std::string jpeg, int width, int height) {
+  const size_t sof = jpeg.find("\xff\xc0");
+  EXPECT_NE(sof, std::string::npos);
+  jpeg[sof + 5] = static_cast<char>(height >> 8);
+  jpeg[sof + 6] = static_cast<char>(height);
+  jpeg[sof + 7] = static_cast<char>(width >> 8);
+  jpeg[sof + 8] = static_cast<char>(width);
+  return jpeg;
+}
+
+// Issue #17: a header is bounded by what the file's bytes can hold before anything is allocated.
+TEST_F(ImageCodecs, HeadersClaimingMoreThanTheFileHoldsFailBeforeAllocating) {
+  const std::string png = Path("lie.png");
+  WriteBytes(png, LyingPng(30000, 30000));
+  const std::string size = std::to_string(Bytes(png).size());
+  const Measured rgb = MeasureInChild([&] { ReadRgbImageFile(png); });
+  EXPECT_TRUE(EndsWith(rgb.error, png + ": cannot decode PNG: header says 30000x30000 (2.7 GB of pixels), more than a " +
+                                      size + "-byte file can hold"))
+      << rgb.error;
+  EXPECT_GE(rgb.grew_kb, 0);
+  EXPECT_LT(rgb.grew_kb, 8 * 1024) << "peak RSS grew by " << rgb.grew_kb << " KB";
+  RecordProperty("png_peak_rss_growth_kb", std::to_string(rgb.grew_kb));
+  // Masks go through the same path.
+  const Measured mask = MeasureInChild([&] { ReadMask(png); });
+  EXPECT_TRUE(EndsWith(mask.error, png + ": cannot decode PNG: header says 30000x30000 (900.0 MB of pixels), more "
+                                             "than a " + size + "-byte file can hold"))
+      << mask.error;
+  EXPECT_LT(mask.grew_kb, 8 * 1024) << "peak RSS grew by " << mask.grew_kb << " KB";
+
+  ASSERT_TRUE(cv::imwrite(Path("small.jpg"), Pattern(CV_8UC3)));
+  const std::string jpg = Path("lie.jpg");
+  WriteBytes(jpg, PatchJpegSize(Bytes(Path("small.jpg")), 30000, 30000));
+  const Measured jpeg = MeasureInChild([&] { ReadRgbImageFile(jpg); });
+  EXPECT_NE(jpeg.error.find(jpg + ": cannot decode JPEG: header says 30000x30000 (2.7 GB of pixels), more than a "),
+            std::string::npos)
+      << jpeg.error;
+  EXPECT_LT(jpeg.grew_kb, 8 * 1024) << "peak RSS grew by " << jpeg.grew_kb << " KB";
+
+  const std::string raw = Path("lie.tif");
+  WriteBytes(raw, HandTiff(30000, 30000, 1, std::string(16, '\0')));
+  const Measured tiff = MeasureInChild([&] { ReadRgbImageFile(raw); });
+  EXPECT_TRUE(EndsWith(tiff.error, raw + ": cannot decode TIFF: header says 30000x30000 (2.7 GB of pixels), more than "
+                                             "a " + std::to_string(Bytes(raw).size()) + "-byte file can hold"))
+      << tiff.error;
+  EXPECT_LT(tiff.grew_kb, 8 * 1024) << "peak RSS grew by " << tiff.grew_kb << " KB";
+  const std::string deflate = Path("lie_deflate.tif");
+  WriteBytes(deflate, HandTiff(30000, 30000, 8, std::string(16, '\0')));
+  EXPECT_NE(ErrorOf([&] { ReadRgbImageFile(deflate); }).find(": cannot decode TIFF: header says 30000x30000"),
+            std::string::npos);
+  // The absolute limits stay, with one line naming the file.
+  const std::string huge = Path("huge.tif");
+  WriteBytes(huge, HandTiff(60000, 60000, 1, std::string(16, '\0')));
+  const std::string error = ErrorOf([&] { ReadRgbImageFile(huge); });
+  EXPECT_NE(error.find(huge + ": cannot decode TIFF"), std::string::npos) << error;
+  EXPECT_NE(error.find("60000x60000"), std::string::npos) << error;
+  EXPECT_EQ(error.find('\n'), std::string::npos) << error;
+}
+
+// The bounds leave room for real files: flat images compress far better than photos, and a hand-made TIFF
+// whose strip is all there decodes.
+TEST_F(ImageCodecs, HighlyCompressedFilesWithinTheCodecsRatioStillDecode) {
+  const cv::Mat black(1500, 2000, CV_8UC3, cv::Scalar(0, 0, 0));
+  const cv::Mat white(1500, 2000, CV_8UC1, cv::Scalar(255));
+  const std::vector<int> png9 = {cv::IMWRITE_PNG_COMPRESSION, 9};
+  ASSERT_TRUE(cv::imwrite(Path("black.png"), black, png9));
+  ASSERT_TRUE(cv::imwrite(Path("white.png"), white, png9));
+  ASSERT_TRUE(cv::imwrite(Path("black.jpg"), black));
+  ASSERT_TRUE(cv::imwrite(Path("white.jpg"), white));
+  for (const char* name : {"black.png", "white.png", "black.jpg", "white.jpg"}) {
+    const RgbImage image = ReadRgbImageFile(Path(name));
+    EXPECT_EQ(image.width(), 2000) << name;
+    EXPECT_EQ(image.height(), 1500) << name;
+    const Mask mask = ReadGreyImageFile(Path(name));
+    EXPECT_EQ(mask.width(), 2000) << name;
+  }
+  std::string strip(12, '\0');
+  for (int i = 0; i < 12; ++i) strip[i] = static_cast<char>(20 * i);
+  WriteBytes(Path("hand.tif"), HandTiff(4, 3, 1, strip));
+  const Mask mask = ReadGreyImageFile(Path("hand.tif"));
+  ASSERT_EQ(mask.width(), 4);
+  ASSERT_EQ(mask.height(), 3);
+  EXPECT_EQ(mask.at(2, 3), 220);
+}
+
+// ProbeImage reads the size from the header, with the same bounds, for callers that decode with OpenCV.
+TEST_F(ImageCodecs, ProbeGivesTheHeadersSizeAndTheSameErrors) {
+  ASSERT_TRUE(cv::imwrite(Path("p.png"), Pattern(CV_8UC3)));
+  ASSERT_TRUE(cv::imwrite(Path("p.jpg"), Pattern(CV_8UC1)));
+  ASSERT_TRUE(cv::imwrite(Path("p.tif"), Pattern(CV_8UC3)));
+  ASSERT_TRUE(cv::imwrite(Path("p.bmp"), Pattern(CV_8UC3)));
+  ASSERT_TRUE(cv::imwrite(Path("p.ppm"), Pattern(CV_8UC3)));
+  ASSERT_TRUE(cv::imwrite(Path("p.pgm"), Pattern(CV_8UC1)));
+  for (const char* name : {"p.png", "p.jpg", "p.tif", "p.bmp", "p.ppm", "p.pgm"}) {
+    const ImageHeader header = ProbeImageFile(Path(name));
+    EXPECT_EQ(header.width, 37) << name;
+    EXPECT_EQ(header.height, 23) << name;
+    EXPECT_FALSE(header.format.empty()) << name;
+  }
+  WriteBytes(Path("lie.png"), LyingPng(30000, 30000));
+  EXPECT_NE(ErrorOf([&] { ProbeImageFile(Path("lie.png")); }).find("cannot decode PNG: header says 30000x30000"),
+            std::string::npos);
+  WriteBytes(Path("huge.tif"), HandTiff(60000, 60000, 1, std::string(16, '\0')));
+  const std::string error = ErrorOf([&] { ProbeImage(Path("huge.tif"), Bytes(Path("huge.tif"))); });
+  EXPECT_NE(error.find(Path("huge.tif") + ": cannot decode TIFF"), std::string::npos) << error;
+  EXPECT_EQ(error.find('\n'), std::string::npos) << error;
+  // Signatures we do not know are for the caller to decide (OpenCV reads more formats).
+  EXPECT_TRUE(ProbeImage(Path("x.webp"), "RIFF\0\0\0\0WEBPVP8 ").format.empty());
 }
 
 // ------------------------------------------------------------------------------------------------ PLY
