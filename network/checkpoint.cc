@@ -1,5 +1,6 @@
 #include "network/checkpoint.h"
 
+#include <algorithm>
 #include <cstring>
 #include <map>
 #include <ostream>
@@ -163,9 +164,41 @@ NetworkOptions ParseOptions(const std::string& path, const std::string& text) {
 
 }  // namespace
 
+namespace {
+
+// The options that size tensors, each against one tensor of the file that it sizes, before the model is built:
+// a mismatch is otherwise found only after allocating the model the options describe. AssignStrict checks
+// every tensor afterwards; this only has to stop what would allocate.
+void CheckOptionsAgainstTensors(const std::string& path, const NetworkOptions& options,
+                                const std::vector<std::pair<std::string, torch::Tensor>>& tensors) {
+  struct Witness {
+    const char* option;
+    int value;
+    const char* tensor;  // its dimension 0 is the option's value
+  };
+  const Witness witnesses[] = {
+      {"base_channels", options.base_channels, "features.conv0a.conv.weight"},
+      {"feature_channels", options.feature_channels, "features.matching_head.weight"},
+      {"guidance_channels", options.guidance_channels, "features.guidance_a.conv.weight"},
+      {"regularizer_channels", options.regularizer_channels, "regularizer.conv0.volume_conv.weight"},
+  };
+  for (const Witness& w : witnesses) {
+    auto it = std::find_if(tensors.begin(), tensors.end(), [&](const auto& t) { return t.first == w.tensor; });
+    MVS2_CHECK(it != tensors.end(), "checkpoint " << path << ": missing parameter '" << w.tensor << "'");
+    if (it->second.dim() >= 1 && it->second.size(0) == w.value) continue;
+    MVS2_THROW("checkpoint " << path << ": parameter '" << w.tensor << "' is " << ShapeString(it->second)
+                             << " in the file, but option " << w.option << "=" << w.value
+                             << " needs dimension 0 of " << w.value << " (the model is not built)");
+  }
+}
+
+}  // namespace
+
 MVS2Net LoadCheckpoint(const std::string& path, const c10::Device& device) {
   const CheckpointContents contents = ReadCheckpointFile(path);
-  MVS2Net model(ParseOptions(path, contents.options_text));
+  const NetworkOptions options = ParseOptions(path, contents.options_text);
+  CheckOptionsAgainstTensors(path, options, contents.tensors);
+  MVS2Net model(options);
   AssignStrict(path, contents.tensors, model);
   model->to(device);
   model->eval();

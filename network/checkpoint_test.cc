@@ -121,6 +121,43 @@ TEST_F(CheckpointTest, BadOptionsAreAnError) {
   ExpectErrorContaining([&] { LoadCheckpoint(path); }, "unknown key 'colour'");
 }
 
+// Issue #17: a checkpoint's options build the model, so they are bounded (and checked against the tensors in
+// the file) before anything is allocated; a huge channel count used to reach LibTorch's allocator.
+TEST_F(CheckpointTest, OptionsAreBoundedBeforeTheModelIsBuilt) {
+  auto with = [&](const std::string& key, const std::string& value) {
+    return Rewrite([&](CheckpointContents* c) {
+      const size_t at = c->options_text.find(key + "=");
+      ASSERT_NE(at, std::string::npos);
+      const size_t end = c->options_text.find('\n', at);
+      c->options_text.replace(at, end - at, key + "=" + value);
+    });
+  };
+  auto expect_one_line = [&](const std::string& path, const std::vector<std::string>& parts) {
+    try {
+      LoadCheckpoint(path);
+      ADD_FAILURE() << "no error for " << path;
+    } catch (const Error& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("checkpoint " + path), std::string::npos) << what;
+      for (const std::string& part : parts) EXPECT_NE(what.find(part), std::string::npos) << what;
+      EXPECT_EQ(what.find('\n'), std::string::npos) << what;
+    }
+  };
+  // Out of the sane limits: channel counts that would ask for terabytes, loop counts and planes that would run
+  // for ever at the first forward.
+  for (const char* key : {"base_channels", "feature_channels", "guidance_channels", "regularizer_channels"}) {
+    expect_one_line(with(key, "1000000"), {key, "1000000"});
+  }
+  expect_one_line(with("num_depths", "1000000000"), {"num_depths", "1000000000"});
+  expect_one_line(with("spn_iterations", "1000000000"), {"spn_iterations", "1000000000"});
+  expect_one_line(with("num_views", "100000"), {"num_views", "100000"});
+  // Within the limits but not what the tensors in the file were made with: named before building.
+  expect_one_line(with("base_channels", "200"), {"base_channels=200", "'features.conv0a.conv.weight'"});
+  expect_one_line(with("regularizer_channels", "100"), {"regularizer_channels=100", "'regularizer.conv0"});
+  expect_one_line(with("feature_channels", "64"), {"feature_channels=64", "'features.matching_head.weight'"});
+  expect_one_line(with("guidance_channels", "64"), {"guidance_channels=64", "'features.guidance_a.conv.weight'"});
+}
+
 TEST_F(CheckpointTest, OptionsMustMatchAnExistingModel) {
   NetworkOptions options = TinyOptions();
   options.num_depths = 24;

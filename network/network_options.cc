@@ -10,15 +10,19 @@ namespace mvs2 {
 namespace network {
 
 void NetworkOptions::Check() const {
-  MVS2_CHECK(num_views >= 2, "NetworkOptions.num_views must be at least 2, got " << num_views);
-  MVS2_CHECK(num_depths >= 2, "NetworkOptions.num_depths must be at least 2, got " << num_depths);
-  MVS2_CHECK(base_channels >= 1, "NetworkOptions.base_channels must be positive, got " << base_channels);
-  MVS2_CHECK(feature_channels >= 1, "NetworkOptions.feature_channels must be positive, got " << feature_channels);
-  MVS2_CHECK(guidance_channels >= 1,
-             "NetworkOptions.guidance_channels must be positive, got " << guidance_channels);
-  MVS2_CHECK(regularizer_channels >= 1,
-             "NetworkOptions.regularizer_channels must be positive, got " << regularizer_channels);
-  MVS2_CHECK(spn_iterations >= 0, "NetworkOptions.spn_iterations must not be negative, got " << spn_iterations);
+  // Upper limits too: options also come from checkpoint files, and they size the model's tensors (channels
+  // squared) and every forward pass (views, planes, iterations).
+  auto in = [](const char* field, int value, int lo, int hi) {
+    MVS2_CHECK(value >= lo && value <= hi,
+               "NetworkOptions." << field << " must be in [" << lo << ", " << hi << "], got " << value);
+  };
+  in("num_views", num_views, 2, kMaxNumViews);
+  in("num_depths", num_depths, 2, kMaxNumDepths);
+  in("base_channels", base_channels, 1, kMaxChannels);
+  in("feature_channels", feature_channels, 1, kMaxChannels);
+  in("guidance_channels", guidance_channels, 1, kMaxChannels);
+  in("regularizer_channels", regularizer_channels, 1, kMaxChannels);
+  in("spn_iterations", spn_iterations, 0, kMaxSpnIterations);
 }
 
 std::string NetworkOptions::ToText() const {

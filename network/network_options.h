@@ -11,6 +11,14 @@ namespace network {
 // cost volume and coarse depth live at 1 / kNetworkStride of the input resolution.
 constexpr int kNetworkStride = 4;
 
+// Sane upper limits of NetworkOptions (Check): 16-32 times the defaults and the presets. A channel count
+// sizes tensors by its square (at 8x base_channels at the coarsest scales), so these keep any checkpoint's
+// model under a few GB.
+constexpr int kMaxNumViews = 64;
+constexpr int kMaxNumDepths = 1024;
+constexpr int kMaxChannels = 256;
+constexpr int kMaxSpnIterations = 256;
+
 struct NetworkOptions {
   // Views per group in training (N): each one is the reference once. Inference accepts any group of >= 2.
   int num_views = 3;
@@ -35,7 +43,7 @@ struct NetworkOptions {
   // Guided (learned convex) upsampling from 1/4 to the input resolution; false: bilinear upsampling.
   bool guided_upsampling = true;
 
-  // Throws mvs2::Error naming the first bad field and its value.
+  // Throws mvs2::Error naming the first bad field and its value (also above the limits above).
   void Check() const;
 
   // "key=value" lines, one field each, for checkpoints and logs; FromText is strict (unknown or missing key,

@@ -41,6 +41,17 @@ TEST(NetworkOptionsTest, BadFieldsAreNamed) {
   NetworkOptions channels;
   channels.feature_channels = 0;
   EXPECT_THROW(channels.Check(), Error);
+  // Upper limits too (checkpoints carry options): each bound is inclusive.
+  NetworkOptions wide;
+  wide.base_channels = kMaxChannels;
+  EXPECT_NO_THROW(wide.Check());
+  wide.base_channels = kMaxChannels + 1;
+  try {
+    wide.Check();
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("base_channels must be in [1, 256], got 257"), std::string::npos) << e.what();
+  }
 }
 
 TEST(NetworkOptionsTest, FromTextIsStrict) {
