@@ -1,6 +1,7 @@
 // network::Trainer: options, schedule, a few steps that lower the loss and the depth error, exact resume,
 // export to a checkpoint that DepthInference loads.
 #include <cmath>
+#include <cstdint>
 #include <fstream>
 
 #include <gtest/gtest.h>
@@ -74,6 +75,32 @@ TEST(TrainerOptionsTest, TextRoundTripAndChecks) {
     EXPECT_NE(std::string(e.what()).find("lr_decay_every"), std::string::npos) << e.what();
   }
   EXPECT_THROW(TrainerOptions::FromText(TinyOptions().ToText() + "bogus=1\n"), Error);
+}
+
+// Issue #17: the counts of a state file's options are integers in range, and a bad one is an mvs2::Error
+// naming the key (a bad seed was a bare std::invalid_argument, a huge count an undefined cast).
+TEST(TrainerOptionsTest, CountsInTheTextAreBounded) {
+  const std::string text = TinyOptions().ToText();
+  auto with = [&](const std::string& key, const std::string& value) {
+    std::string edited = text;
+    const size_t at = edited.find("\n" + key + "=") + 1;
+    edited.replace(at, edited.find('\n', at) - at, key + "=" + value);
+    return edited;
+  };
+  const std::vector<std::pair<std::string, std::string>> bad = {
+      {"seed", "abc"},          {"seed", "-3"},           {"seed", "99999999999999999999999"},
+      {"lr_decay_every", "1e300"}, {"lr_decay_every", "2.5"}, {"num_threads", "1e12"}, {"num_threads", "-7"}};
+  for (const auto& [key, value] : bad) {
+    try {
+      TrainerOptions::FromText(with(key, value));
+      ADD_FAILURE() << key << "=" << value << ": no error";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("'" + key + "'"), std::string::npos) << e.what();
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << key << "=" << value << ": not an mvs2::Error: " << e.what();
+    }
+  }
+  EXPECT_EQ(TrainerOptions::FromText(with("seed", "18446744073709551615")).seed, 18446744073709551615ull);
 }
 
 TEST(TrainerOptionsTest, LearningRateScheduleDecaysEveryTwoEpochsAfterTheFirstTwo) {
@@ -160,6 +187,87 @@ TEST(TrainerTest, ResumeContinuesBitIdentically) {
   again.ExportCheckpoint(dir / "c.pt");
   const auto c = Weights(dir / "c.pt");
   for (const auto& item : a) EXPECT_TRUE(torch::equal(item.second, c.at(item.first))) << item.first;
+}
+
+// CRC-32 of a zip entry (the torch archives' .pkl records are stored, not compressed).
+uint32_t Crc32(const std::string& data) {
+  uint32_t crc = 0xFFFFFFFFu;
+  for (const char ch : data) {
+    crc ^= static_cast<uint8_t>(ch);
+    for (int k = 0; k < 8; ++k) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
+  }
+  return ~crc;
+}
+
+uint32_t Le32At(const std::string& d, size_t pos) {
+  uint32_t v = 0;
+  for (int k = 3; k >= 0; --k) v = v << 8 | static_cast<uint8_t>(d[pos + k]);
+  return v;
+}
+
+void PutLe32(std::string* d, size_t pos, uint32_t v) {
+  for (int k = 0; k < 4; ++k) (*d)[pos + k] = static_cast<char>(v >> (8 * k));
+}
+
+// A state file as another machine would write it: every tensor's pickled location "cpu" becomes "xpu", a
+// device this build does not have (same length, so the zip's offsets stay; the CRCs are recomputed). Returns
+// how many locations were changed.
+int MoveStateToAnotherDevice(const std::string& from, const std::string& to) {
+  std::string zip = ReadFile(from);
+  const size_t eocd = zip.rfind(std::string("PK\x05\x06", 4));
+  EXPECT_NE(eocd, std::string::npos);
+  const size_t entries = static_cast<uint8_t>(zip[eocd + 10]) | static_cast<uint8_t>(zip[eocd + 11]) << 8;
+  size_t cd = Le32At(zip, eocd + 16);
+  const std::string from_location("X\x03\x00\x00\x00" "cpu", 8), to_location("X\x03\x00\x00\x00" "xpu", 8);
+  int changed = 0;
+  for (size_t i = 0; i < entries; ++i) {
+    EXPECT_EQ(Le32At(zip, cd), 0x02014b50u);
+    const size_t size = Le32At(zip, cd + 20);
+    const size_t name_length = static_cast<uint8_t>(zip[cd + 28]) | static_cast<uint8_t>(zip[cd + 29]) << 8;
+    const size_t extra_length = static_cast<uint8_t>(zip[cd + 30]) | static_cast<uint8_t>(zip[cd + 31]) << 8;
+    const size_t comment_length = static_cast<uint8_t>(zip[cd + 32]) | static_cast<uint8_t>(zip[cd + 33]) << 8;
+    const std::string name = zip.substr(cd + 46, name_length);
+    const size_t local = Le32At(zip, cd + 42);
+    const size_t local_name = static_cast<uint8_t>(zip[local + 26]) | static_cast<uint8_t>(zip[local + 27]) << 8;
+    const size_t local_extra = static_cast<uint8_t>(zip[local + 28]) | static_cast<uint8_t>(zip[local + 29]) << 8;
+    const size_t data = local + 30 + local_name + local_extra;
+    if (name.size() > 4 && name.compare(name.size() - 4, 4, ".pkl") == 0) {
+      std::string record = zip.substr(data, size);
+      for (size_t at = record.find(from_location); at != std::string::npos; at = record.find(from_location, at)) {
+        record.replace(at, to_location.size(), to_location);
+        ++changed;
+      }
+      zip.replace(data, size, record);
+      PutLe32(&zip, cd + 16, Crc32(record));
+      PutLe32(&zip, local + 14, Crc32(record));
+    }
+    cd += 46 + name_length + extra_length + comment_length;
+  }
+  WriteTextFileAtomic(to, zip);
+  return changed;
+}
+
+// Issue #17: a state resumes on the device asked for, whatever device its tensors were saved from (a state of a
+// CUDA run resumes on a CPU-only machine and the other way round). No GPU here: the "other device" is a
+// relabelled location; the CUDA side itself is not exercised.
+TEST(TrainerTest, StateSavedOnAnotherDeviceResumesOnTheOneAskedFor) {
+  mvs2::test::TempDir dir;
+  const TrainingGroup group = PlaneGroup();
+  Trainer trainer(TinyOptions());
+  trainer.Step(group);  // RMSprop's state exists after the first step
+  trainer.SaveState(dir / "here.state");
+  const LossValues next = trainer.Step(group);
+  ASSERT_GE(MoveStateToAnotherDevice(dir / "here.state", dir / "elsewhere.state"), 1);  // pickled once, memoized
+  // The relabelled file really names another device: LibTorch refuses it without a map location.
+  torch::serialize::InputArchive plain;
+  EXPECT_THROW(plain.load_from(dir / "elsewhere.state"), c10::Error);
+
+  std::unique_ptr<Trainer> resumed = Trainer::Resume(dir / "elsewhere.state", "cpu");
+  EXPECT_EQ(resumed->iteration(), 1);
+  EXPECT_EQ(resumed->Step(group), next);  // the same weights, BN statistics and RMSprop state
+  // Without an override the saved options' device ("cpu" here) is the one asked for.
+  EXPECT_EQ(Trainer::Resume(dir / "elsewhere.state")->Step(group), next);
+  EXPECT_EQ(Trainer::ReadStateOptions(dir / "elsewhere.state").ToText(), TinyOptions().ToText());
 }
 
 TEST(TrainerTest, BadStateFilesAreOneLineErrors) {

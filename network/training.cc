@@ -1,8 +1,11 @@
 #include "network/training.h"
 
+#include <cctype>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <map>
 #include <mutex>
 #include <ostream>
@@ -230,11 +233,23 @@ TrainerOptions TrainerOptions::FromText(const std::string& text) {
   options.rmsprop_alpha = number("rmsprop_alpha");
   options.rmsprop_eps = number("rmsprop_eps");
   options.lr_decay = number("lr_decay");
-  options.lr_decay_every = static_cast<int64_t>(number("lr_decay_every"));
+  // Counts are integers in range before they are cast (a cast of 1e300 is undefined).
+  auto count = [&](const char* key, double lo, double hi) {
+    const double v = number(key);
+    MVS2_CHECK(v == std::floor(v) && v >= lo && v <= hi,
+               "trainer options: value of '" << key << "' must be an integer in [" << lo << ", " << hi << "], got " << v);
+    return v;
+  };
+  options.lr_decay_every = static_cast<int64_t>(count("lr_decay_every", 1, 1e15));
   options.grad_clip_norm = number("grad_clip_norm");
   options.device = take("device");
-  options.num_threads = static_cast<int>(number("num_threads"));
-  options.seed = std::stoull(take("seed"));
+  options.num_threads = static_cast<int>(count("num_threads", -1, 4096));
+  const std::string seed = take("seed");
+  errno = 0;
+  char* end = nullptr;
+  options.seed = std::strtoull(seed.c_str(), &end, 10);
+  MVS2_CHECK(!seed.empty() && std::isdigit(static_cast<unsigned char>(seed[0])) && *end == '\0' && errno == 0,
+             "trainer options: value of 'seed' is not an unsigned 64-bit integer: '" << seed << "'");
   MVS2_CHECK(values.empty(), "trainer options: unknown key '" << values.begin()->first << "'");
   options.Check();
   return options;
@@ -395,11 +410,12 @@ void Trainer::SaveState(const std::string& path) const {
 
 namespace {
 
-torch::serialize::InputArchive OpenState(const std::string& path) {
-  const std::string bytes = ReadFile(path);
+// Tensors are loaded onto `device` whatever device they were saved from: a state of a CUDA run resumes on a
+// CPU-only machine and the other way round (LibTorch otherwise restores each tensor to its saved device).
+torch::serialize::InputArchive OpenState(const std::string& path, const std::string& bytes, const c10::Device& device) {
   torch::serialize::InputArchive archive;
   try {
-    archive.load_from(bytes.data(), bytes.size());
+    archive.load_from(bytes.data(), bytes.size(), device);
   } catch (const c10::Error& e) {
     MVS2_THROW("trainer state " << path << " cannot be read: " << e.what_without_backtrace());
   }
@@ -408,27 +424,33 @@ torch::serialize::InputArchive OpenState(const std::string& path) {
   return archive;
 }
 
-}  // namespace
-
-TrainerOptions Trainer::ReadStateOptions(const std::string& state_path) {
-  torch::serialize::InputArchive archive = OpenState(state_path);
+TrainerOptions StateOptions(const std::string& path, torch::serialize::InputArchive& archive) {
   try {
-    return TrainerOptions::FromText(ReadString(archive, state_path, "options"));
+    return TrainerOptions::FromText(ReadString(archive, path, "options"));
   } catch (const Error& e) {
-    MVS2_THROW("trainer state " << state_path << ": bad options: " << e.what());
+    MVS2_THROW("trainer state " << path << ": bad options: " << e.what());
   }
 }
 
+}  // namespace
+
+TrainerOptions Trainer::ReadStateOptions(const std::string& state_path) {
+  const std::string bytes = ReadFile(state_path);
+  torch::serialize::InputArchive archive = OpenState(state_path, bytes, c10::Device(c10::kCPU));
+  return StateOptions(state_path, archive);
+}
+
 std::unique_ptr<Trainer> Trainer::Resume(const std::string& state_path, const std::string& device, int num_threads) {
-  torch::serialize::InputArchive archive = OpenState(state_path);
+  const std::string bytes = ReadFile(state_path);
   TrainerOptions options;
-  try {
-    options = TrainerOptions::FromText(ReadString(archive, state_path, "options"));
-  } catch (const Error& e) {
-    MVS2_THROW("trainer state " << state_path << ": bad options: " << e.what());
+  {
+    torch::serialize::InputArchive on_cpu = OpenState(state_path, bytes, c10::Device(c10::kCPU));
+    options = StateOptions(state_path, on_cpu);
   }
   if (!device.empty()) options.device = device;
   if (num_threads != 0) options.num_threads = num_threads;
+  // Read again with every tensor mapped to the device asked for (the optimiser's state too).
+  torch::serialize::InputArchive archive = OpenState(state_path, bytes, ResolveDevice(options.device));
   std::unique_ptr<Trainer> trainer(new Trainer());
   trainer->impl_->Build(options);
   Impl& impl = *trainer->impl_;
@@ -437,15 +459,20 @@ std::unique_ptr<Trainer> Trainer::Resume(const std::string& state_path, const st
     MVS2_CHECK(archive.try_read("iteration", iteration) && iteration.isInt(),
                "trainer state " << state_path << ": no 'iteration'");
     impl.iteration = iteration.toInt();
+    MVS2_CHECK(impl.iteration >= 0, "trainer state " << state_path << ": iteration " << impl.iteration << " is negative");
     impl.loss_history = ParseLossHistory(state_path, ReadString(archive, state_path, "loss_history"));
     impl.validation_history =
         ParseValidationHistory(state_path, ReadString(archive, state_path, "validation_history"));
+    // One loss record per step: more records than steps is a state that was edited or mixed up.
+    MVS2_CHECK(impl.loss_history.size() <= static_cast<uint64_t>(impl.iteration),
+               "trainer state " << state_path << ": " << impl.loss_history.size() << " loss records for "
+                                << impl.iteration << " iterations");
     torch::Tensor rng_state;
     archive.read("torch_rng", rng_state);
     {
       at::Generator generator = at::detail::getDefaultCPUGenerator();
       std::lock_guard<std::mutex> lock(generator.mutex());
-      generator.set_state(rng_state);
+      generator.set_state(rng_state.to(torch::kCPU));  // the CPU generator's state, wherever it was mapped
     }
     torch::serialize::InputArchive model_archive;
     archive.read("model", model_archive);
