@@ -15,9 +15,11 @@
 
 #include "colmap_plugin/dense_io.h"
 #include "colmap_plugin/depth_range.h"
+#include "colmap_plugin/image_codecs.h"
 #include "colmap_plugin/sparse_model.h"
 #include "colmap_plugin/view_selection.h"
 #include "core/error.h"
+#include "core/file_io.h"
 
 namespace fs = std::filesystem;
 
@@ -263,8 +265,16 @@ void TrainData::Impl::Load(const std::string& path, std::ostream* log) {
                                                                        << "' has camera " << view.camera.ToString()
                                                                        << "; training needs undistorted pinhole images");
     const std::string image_path = image_folder + "/" + view.name;
-    cv::Mat bgr = cv::imread(image_path, cv::IMREAD_COLOR);
-    MVS2_CHECK(!bgr.empty(), "train data: image " << image_path << " is missing or cannot be decoded");
+    MVS2_CHECK(fs::is_regular_file(image_path), "train data: image " << image_path << " is missing");
+    // The header is bounded by the file's bytes first (image_codecs.h): OpenCV would allocate whatever a
+    // corrupt header says, and its errors do not name the file.
+    const std::string bytes = ReadFile(image_path);
+    colmap::ProbeImage(image_path, bytes);
+    MVS2_CHECK(bytes.size() < (1u << 31), "train data: image " << image_path << " is larger than OpenCV decodes ("
+                                                                 << bytes.size() << " bytes)");
+    const cv::Mat buffer(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data()));
+    cv::Mat bgr = cv::imdecode(buffer, cv::IMREAD_COLOR);  // as cv::imread did
+    MVS2_CHECK(!bgr.empty(), "train data: image " << image_path << " cannot be decoded");
     MVS2_CHECK(bgr.cols == view.camera.width() && bgr.rows == view.camera.height(),
                "train data: image " << image_path << " is " << bgr.cols << "x" << bgr.rows << ", its camera "
                                     << view.camera.ToString());

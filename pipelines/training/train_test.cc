@@ -191,6 +191,54 @@ TEST_F(TrainTest, BadWorkspaceIsAOneLineError) {
   EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
 }
 
+// Issue #17: an image whose header claims more than its file holds is refused, naming the file, before
+// OpenCV allocates what the header says (2.7 GB here) or fails with a message that does not name it.
+TEST_F(TrainTest, ImagesWhoseHeaderClaimsTooMuchAreOneLineErrorsNamingTheFile) {
+  test::TempDir dir;
+  const std::string ws = dir / "ws";
+  fs::copy(Workspace(), ws, fs::copy_options::recursive);
+  std::vector<std::string> names;
+  for (const auto& entry : fs::directory_iterator(ws + "/images")) names.push_back(entry.path().string());
+  std::sort(names.begin(), names.end());
+  ASSERT_FALSE(names.empty());
+  const std::string victim = names[0];
+  auto be32 = [](uint32_t v) {
+    return std::string{static_cast<char>(v >> 24), static_cast<char>(v >> 16), static_cast<char>(v >> 8),
+                       static_cast<char>(v)};
+  };
+  const std::string png = std::string("\x89PNG\r\n\x1a\n", 8) + be32(13) + "IHDR" + be32(30000) + be32(30000) +
+                          std::string("\x08\x02\x00\x00\x00", 5) + be32(0) + be32(0) + "IEND" + be32(0xAE426082);
+  // An uncompressed TIFF header claiming 60000x60000 grey pixels, with 16 bytes of them.
+  std::string tiff("II*\0\x08\0\0\0", 8);
+  auto le = [&](uint32_t v, int bytes) {
+    for (int k = 0; k < bytes; ++k) tiff += static_cast<char>(v >> (8 * k));
+  };
+  const uint32_t entries[][3] = {{256, 4, 60000}, {257, 4, 60000}, {258, 3, 8}, {259, 3, 1}, {262, 3, 1},
+                                 {273, 4, 8 + 2 + 9 * 12 + 4}, {277, 3, 1}, {278, 4, 60000}, {279, 4, 16}};
+  le(9, 2);
+  for (const auto& e : entries) {
+    le(e[0], 2);
+    le(e[1], 2);
+    le(1, 4);
+    le(e[2], 4);
+  }
+  le(0, 4);
+  tiff += std::string(16, '\0');
+  for (const auto& [bytes, expected] :
+       std::vector<std::pair<std::string, std::string>>{{png, ": cannot decode PNG: header says 30000x30000"},
+                                                        {tiff, ": cannot decode TIFF (image size 60000x60000"}}) {
+    WriteTextFileAtomic(victim, bytes);
+    try {
+      TrainData({ws}, SmallOptions());
+      ADD_FAILURE() << "expected an error for " << expected;
+    } catch (const Error& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find(victim + expected), std::string::npos) << what;
+      EXPECT_EQ(what.find('\n'), std::string::npos) << what;
+    }
+  }
+}
+
 TEST_F(TrainTest, CommandTrainsResumesAndRefusesAMismatchedState) {
   test::TempDir dir;
   const std::string base = Mvs2() + " train --workspace " + Workspace() + " --val_workspace " + Workspace() +
