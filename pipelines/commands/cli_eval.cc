@@ -1,4 +1,6 @@
 // `mvs2 eval depth` and `mvs2 eval cloud`: score depth maps and point clouds against exact ground truth.
+#include <cstdint>
+#include <filesystem>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -35,16 +37,33 @@ void Report(const std::string& table, const std::string& json_text, const std::s
   }
 }
 
-// --bbox takes the six numbers or a scene.json written by mvs2 synth (its "bbox_arg").
+// --bbox takes the six numbers or a scene.json written by mvs2 synth (its "bbox_arg"). The file is bounded
+// before it is read (mvs2 synth writes a few hundred KB at most) and so is the entry (six numbers), so that a
+// wrong file is one short line naming it, not its contents echoed.
+constexpr uintmax_t kMaxSceneJsonBytes = 64 << 20;
+constexpr size_t kMaxBoxTextBytes = 1024;
+
 Eigen::AlignedBox3d BoxArgument(const std::string& value) {
   if (value.size() > 5 && value.compare(value.size() - 5, 5, ".json") == 0) {
+    std::error_code ec;
+    const uintmax_t size = std::filesystem::file_size(value, ec);
+    MVS2_CHECK(!ec, value << ": cannot read the scene.json for --bbox: " << ec.message());
+    MVS2_CHECK(size <= kMaxSceneJsonBytes, value << ": " << size << " bytes, more than the "
+                                                 << (kMaxSceneJsonBytes >> 20) << " MB a scene.json of mvs2 synth can be");
     const std::string text = ReadFile(value);
     const std::string key = "\"bbox_arg\": \"";
     const size_t start = text.find(key);
     MVS2_CHECK(start != std::string::npos, value << ": no \"bbox_arg\" entry (expected a scene.json of mvs2 synth)");
     const size_t end = text.find('"', start + key.size());
     MVS2_CHECK(end != std::string::npos, value << ": unterminated \"bbox_arg\" entry");
-    return eval::ParseBox(text.substr(start + key.size(), end - start - key.size()));
+    const size_t length = end - start - key.size();
+    MVS2_CHECK(length <= kMaxBoxTextBytes, value << ": \"bbox_arg\" is " << length << " characters long, more than six "
+                                                 << "numbers take (" << kMaxBoxTextBytes << ")");
+    try {
+      return eval::ParseBox(text.substr(start + key.size(), length));
+    } catch (const Error& e) {
+      MVS2_THROW(value << ": bad \"bbox_arg\": " << e.what());
+    }
   }
   return eval::ParseBox(value);
 }

@@ -1,4 +1,5 @@
 // The `mvs2 synth` and `mvs2 eval` front ends, through the real binary.
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 
@@ -106,6 +107,25 @@ TEST(CliSynthEval, BadInputsFailWithOneClearLine) {
   expect_error(Mvs2() + " eval cloud --gt " + points + " --pred " + dir / "empty.ply", 1, "is empty");
   expect_error(Mvs2() + " eval cloud --gt " + points + " --pred " + dir / "nothere.ply", 1, "does not exist");
   expect_error(Mvs2() + " eval cloud --gt " + points + " --pred " + points + " --bbox 1,2", 1, "needs 6");
+  // Issue #17: a scene.json for --bbox is bounded; its errors name the file and stay one short line.
+  {
+    std::string numbers = "0";
+    for (int i = 0; i < 200000; ++i) numbers += ",1";
+    std::ofstream out(dir / "long.json");
+    out << "{\"bbox_arg\": \"" << numbers << "\"}\n";
+  }
+  {
+    std::ofstream out(dir / "bad.json");
+    out << "{\"bbox_arg\": \"1,2,3\"}\n";
+  }
+  for (const char* name : {"long.json", "bad.json"}) {
+    const test::CommandResult r =
+        test::RunCommand(Mvs2() + " eval cloud --gt " + points + " --pred " + points + " --bbox " + dir / name);
+    EXPECT_EQ(r.exit_code, 1) << r.output.substr(0, 500);
+    EXPECT_NE(r.output.find(dir / name + ": "), std::string::npos) << r.output.substr(0, 500);
+    EXPECT_LT(r.output.size(), 600u) << r.output.substr(0, 500);
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output.substr(0, 500);
+  }
   expect_error(Mvs2() + " eval cloud --gt " + points, 2, "pred");
   expect_error(Mvs2() + " eval volume", 2, "expected 'depth' or 'cloud'");
   expect_error(Mvs2() + " synth --out " + dir / "x" + " --scene teapot", 1, "unknown scene 'teapot'");
