@@ -42,6 +42,6 @@ if(MVS2_BUILD_TESTS)
   mvs2_test(image_codecs_test
     SOURCES
       image_codecs_test.cc
-    LIBS mvs2_colmap_plugin opencv_core opencv_imgcodecs PNG::PNG)
+    LIBS mvs2_colmap_plugin mvs2_colmap_plugin_testing opencv_core opencv_imgcodecs PNG::PNG)
   target_include_directories(image_codecs_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 endif()

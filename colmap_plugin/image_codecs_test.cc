@@ -23,6 +23,7 @@
 
 #include "colmap_plugin/dense_io.h"
 #include "colmap_plugin/ply_io.h"
+#include "colmap_plugin/testing.h"
 #include "core/error.h"
 #include "core/file_io.h"
 #include "tests/test_util.h"
@@ -379,33 +380,6 @@ std::string LyingPng(uint32_t width, uint32_t height, int colour_type = 2) {
   return std::string("\x89PNG\r\n\x1a\n", 8) + PngChunk("IHDR", ihdr) + PngChunk("IDAT", idat) + PngChunk("IEND", "");
 }
 
-// An 8-bit grey TIFF of one strip, little-endian, written by hand: `strip` bytes follow the IFD.
-std::string HandTiff(uint32_t width, uint32_t height, uint16_t compression, const std::string& strip) {
-  struct Entry {
-    uint16_t tag, type;
-    uint32_t value;
-  };
-  const uint32_t strip_offset = 8 + 2 + 9 * 12 + 4;
-  const std::vector<Entry> entries = {{256, 4, width},       {257, 4, height},       {258, 3, 8},
-                                      {259, 3, compression}, {262, 3, 1},            {273, 4, strip_offset},
-                                      {277, 3, 1},           {278, 4, height},       {279, 4, uint32_t(strip.size())}};
-  std::string out("II*\0", 4);
-  auto le = [&](uint32_t v, int bytes) {
-    for (int k = 0; k < bytes; ++k) out += static_cast<char>(v >> (8 * k));
-  };
-  le(8, 4);
-  le(static_cast<uint32_t>(entries.size()), 2);
-  for (const Entry& e : entries) {
-    le(e.tag, 2);
-    le(e.type, 2);
-    le(1, 4);
-    le(e.value, e.type == 3 ? 2 : 4);
-    if (e.type == 3) le(0, 2);
-  }
-  le(0, 4);
-  return out + strip;
-}
-
 // The first baseline SOF of a JPEG, patched to claim width x height.
 std::string PatchJpegSize(std::string jpeg, int width, int height) {
   const size_t sof = jpeg.find("\xff\xc0");
@@ -446,19 +420,19 @@ TEST_F(ImageCodecs, HeadersClaimingMoreThanTheFileHoldsFailBeforeAllocating) {
   EXPECT_LT(jpeg.grew_kb, 8 * 1024) << "peak RSS grew by " << jpeg.grew_kb << " KB";
 
   const std::string raw = Path("lie.tif");
-  WriteBytes(raw, HandTiff(30000, 30000, 1, std::string(16, '\0')));
+  WriteBytes(raw, testing::HandWrittenTiff(30000, 30000, 1, std::string(16, '\0')));
   const Measured tiff = MeasureInChild([&] { ReadRgbImageFile(raw); });
   EXPECT_TRUE(EndsWith(tiff.error, raw + ": cannot decode TIFF: header says 30000x30000 (2.7 GB of pixels), more than "
                                              "a " + std::to_string(Bytes(raw).size()) + "-byte file can hold"))
       << tiff.error;
   EXPECT_LT(tiff.grew_kb, 8 * 1024) << "peak RSS grew by " << tiff.grew_kb << " KB";
   const std::string deflate = Path("lie_deflate.tif");
-  WriteBytes(deflate, HandTiff(30000, 30000, 8, std::string(16, '\0')));
+  WriteBytes(deflate, testing::HandWrittenTiff(30000, 30000, 8, std::string(16, '\0')));
   EXPECT_NE(ErrorOf([&] { ReadRgbImageFile(deflate); }).find(": cannot decode TIFF: header says 30000x30000"),
             std::string::npos);
   // The absolute limits stay, with one line naming the file.
   const std::string huge = Path("huge.tif");
-  WriteBytes(huge, HandTiff(60000, 60000, 1, std::string(16, '\0')));
+  WriteBytes(huge, testing::HandWrittenTiff(60000, 60000, 1, std::string(16, '\0')));
   const std::string error = ErrorOf([&] { ReadRgbImageFile(huge); });
   EXPECT_NE(error.find(huge + ": cannot decode TIFF"), std::string::npos) << error;
   EXPECT_NE(error.find("60000x60000"), std::string::npos) << error;
@@ -484,7 +458,7 @@ TEST_F(ImageCodecs, HighlyCompressedFilesWithinTheCodecsRatioStillDecode) {
   }
   std::string strip(12, '\0');
   for (int i = 0; i < 12; ++i) strip[i] = static_cast<char>(20 * i);
-  WriteBytes(Path("hand.tif"), HandTiff(4, 3, 1, strip));
+  WriteBytes(Path("hand.tif"), testing::HandWrittenTiff(4, 3, 1, strip));
   const Mask mask = ReadGreyImageFile(Path("hand.tif"));
   ASSERT_EQ(mask.width(), 4);
   ASSERT_EQ(mask.height(), 3);
@@ -508,7 +482,7 @@ TEST_F(ImageCodecs, ProbeGivesTheHeadersSizeAndTheSameErrors) {
   WriteBytes(Path("lie.png"), LyingPng(30000, 30000));
   EXPECT_NE(ErrorOf([&] { ProbeImageFile(Path("lie.png")); }).find("cannot decode PNG: header says 30000x30000"),
             std::string::npos);
-  WriteBytes(Path("huge.tif"), HandTiff(60000, 60000, 1, std::string(16, '\0')));
+  WriteBytes(Path("huge.tif"), testing::HandWrittenTiff(60000, 60000, 1, std::string(16, '\0')));
   const std::string error = ErrorOf([&] { ProbeImage(Path("huge.tif"), Bytes(Path("huge.tif"))); });
   EXPECT_NE(error.find(Path("huge.tif") + ": cannot decode TIFF"), std::string::npos) << error;
   EXPECT_EQ(error.find('\n'), std::string::npos) << error;

@@ -213,6 +213,33 @@ void ExpectModelsNear(const Reconstruction& expected, const Reconstruction& actu
   }
 }
 
+// An 8-bit grey TIFF of one strip, little-endian, written by hand: `strip` bytes follow the IFD.
+std::string HandWrittenTiff(uint32_t width, uint32_t height, uint16_t compression, const std::string& strip) {
+  struct Entry {
+    uint16_t tag, type;
+    uint32_t value;
+  };
+  const uint32_t strip_offset = 8 + 2 + 9 * 12 + 4;
+  const std::vector<Entry> entries = {{256, 4, width},       {257, 4, height},       {258, 3, 8},
+                                      {259, 3, compression}, {262, 3, 1},            {273, 4, strip_offset},
+                                      {277, 3, 1},           {278, 4, height},       {279, 4, uint32_t(strip.size())}};
+  std::string out("II*\0", 4);
+  auto le = [&](uint32_t v, int bytes) {
+    for (int k = 0; k < bytes; ++k) out += static_cast<char>(v >> (8 * k));
+  };
+  le(8, 4);
+  le(static_cast<uint32_t>(entries.size()), 2);
+  for (const Entry& e : entries) {
+    le(e.tag, 2);
+    le(e.type, 2);
+    le(1, 4);
+    le(e.value, e.type == 3 ? 2 : 4);
+    if (e.type == 3) le(0, 2);
+  }
+  le(0, 4);
+  return out + strip;
+}
+
 }  // namespace testing
 }  // namespace colmap
 }  // namespace mvs2

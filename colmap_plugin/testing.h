@@ -2,6 +2,7 @@
 // into the test executables, never into the library.
 #pragma once
 
+#include <cstdint>
 #include <string>
 
 #include "colmap_plugin/sparse_model.h"
@@ -36,6 +37,10 @@ Reconstruction MakeRingScene(const RingSceneOptions& options);
 // relative (absolute for values below 1). `context` goes into the failure messages.
 void ExpectModelsNear(const Reconstruction& expected, const Reconstruction& actual, double rel_tol,
                       const std::string& context);
+
+// An 8-bit grey TIFF of one strip, little-endian, written by hand, whose header may claim any size:
+// `strip` bytes follow the IFD (compression 1 = none, 8 = deflate).
+std::string HandWrittenTiff(uint32_t width, uint32_t height, uint16_t compression, const std::string& strip);
 
 }  // namespace testing
 }  // namespace colmap

@@ -68,7 +68,7 @@ if(MVS2_BUILD_TESTS)
   mvs2_test(pipeline_test
     SOURCES
       pipeline_test.cc
-    LIBS mvs2_pipeline mvs2_synth mvs2_network ${TORCH_LIBRARIES} ${OpenCV_LIBS})
+    LIBS mvs2_pipeline mvs2_synth mvs2_network mvs2_colmap_plugin_testing ${TORCH_LIBRARIES} ${OpenCV_LIBS})
   target_include_directories(pipeline_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
   add_dependencies(pipeline_test mvs2-pipeline mvs2)
 endif()

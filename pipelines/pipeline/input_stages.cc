@@ -50,6 +50,17 @@ void Pipeline::CheckImages(StageRecord* record) {
     bool ok = true;
     if (ext == ".jpg" || ext == ".jpeg") ok = colmap::JpegIsComplete(bytes, &why);
     else if (ext == ".png") ok = colmap::PngIsComplete(bytes, &why);
+    if (ok) {
+      // The header's size against what the file can hold, before OpenCV allocates for it.
+      try {
+        colmap::ProbeImage(path, bytes);
+      } catch (const Error& e) {
+        ok = false;
+        const std::string message = FirstLine(e.what());
+        const size_t at = message.find(path + ": ");
+        why = at == std::string::npos ? message : message.substr(at + path.size() + 2);
+      }
+    }
     cv::Mat image;
     if (ok) {
       const cv::Mat buffer(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data()));

@@ -19,6 +19,7 @@
 
 #include "colmap_plugin/dense_io.h"
 #include "colmap_plugin/sparse_model.h"
+#include "colmap_plugin/testing.h"
 #include "core/file_io.h"
 #include "network/checkpoint.h"
 #include "pipelines/pipeline/pipeline.h"
@@ -379,6 +380,12 @@ TEST_F(PipelineTest, UnreadableAndTruncatedImagesAreNamed) {
   // The complete JPEG passes.
   WriteTextFileAtomic(tmp / "jpegs/0007.jpg", jpeg);
   EXPECT_EQ(FromSparse(tmp / "jpegs", tmp / "out3", "--stop_after check").exit_code, 0);
+
+  // A TIFF whose header claims 60000x60000 in 138 bytes: refused before any decoder allocates for it.
+  CopyFolder(Scene("images"), tmp / "tiffs");
+  WriteTextFileAtomic(tmp / "tiffs/0008.tif", colmap::testing::HandWrittenTiff(60000, 60000, 1, std::string(16, '\0')));
+  const test::CommandResult tiff = FromSparse(tmp / "tiffs", tmp / "out4", "--stop_after check");
+  ExpectOneLineError(tiff, "0008.tif (cannot decode TIFF");
 }
 
 TEST_F(PipelineTest, FewerThanThreeImages) {
