@@ -1,7 +1,8 @@
 #include "colmap_plugin/colmap_runner.h"
 
 #include <fcntl.h>
-#include <spawn.h>
+#include <signal.h>
+#include <sys/prctl.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <sqlite3.h>
@@ -118,16 +119,50 @@ ColmapRunResult RunLogged(const std::string& binary, const std::vector<std::stri
   for (std::string& s : argv_strings) argv.push_back(s.data());
   argv.push_back(nullptr);
 
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log_path.c_str(), O_WRONLY | O_APPEND | O_CREAT, 0644);
-  posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
-  posix_spawn_file_actions_addopen(&actions, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
+  // fork rather than posix_spawn: the child asks to be killed when the pipeline dies (PR_SET_PDEATHSIG), so a
+  // `kill -9` of the pipeline never leaves a colmap step writing into the workspace after its lock is gone,
+  // where a rerun would write the same files. Between fork and exec only async-signal-safe calls; an exec
+  // failure comes back through a close-on-exec pipe.
+  const pid_t parent = ::getpid();
+  int error_pipe[2];
+  MVS2_CHECK(::pipe2(error_pipe, O_CLOEXEC) == 0, "cannot start '" << binary << "': " << std::strerror(errno));
   const auto start = std::chrono::steady_clock::now();
-  pid_t pid = 0;
-  const int spawn_error = ::posix_spawn(&pid, binary.c_str(), &actions, nullptr, argv.data(), envp.data());
-  posix_spawn_file_actions_destroy(&actions);
-  MVS2_CHECK(spawn_error == 0, "cannot start '" << binary << "': " << std::strerror(spawn_error));
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::close(error_pipe[0]);
+    int child_error = 0;
+    if (::prctl(PR_SET_PDEATHSIG, SIGKILL) != 0 || ::getppid() != parent) child_error = ESRCH;
+    const int log_fd = child_error ? -1 : ::open(log_path.c_str(), O_WRONLY | O_APPEND | O_CREAT, 0644);
+    const int null_fd = log_fd < 0 ? -1 : ::open("/dev/null", O_RDONLY);
+    if (!child_error && (log_fd < 0 || null_fd < 0 || ::dup2(log_fd, STDOUT_FILENO) < 0 ||
+                         ::dup2(log_fd, STDERR_FILENO) < 0 || ::dup2(null_fd, STDIN_FILENO) < 0)) {
+      child_error = errno;
+    }
+    if (!child_error) {
+      ::execve(binary.c_str(), argv.data(), envp.data());
+      child_error = errno;
+    }
+    [[maybe_unused]] const ssize_t n = ::write(error_pipe[1], &child_error, sizeof(child_error));
+    ::_exit(127);
+  }
+  const int fork_error = errno;
+  ::close(error_pipe[1]);
+  if (pid < 0) {
+    ::close(error_pipe[0]);
+    MVS2_THROW("cannot start '" << binary << "': " << std::strerror(fork_error));
+  }
+  int spawn_error = 0;
+  ssize_t got = 0;
+  do {
+    got = ::read(error_pipe[0], &spawn_error, sizeof(spawn_error));
+  } while (got < 0 && errno == EINTR);
+  ::close(error_pipe[0]);
+  if (got == static_cast<ssize_t>(sizeof(spawn_error))) {
+    int ignored = 0;
+    while (::waitpid(pid, &ignored, 0) < 0 && errno == EINTR) {
+    }
+    MVS2_THROW("cannot start '" << binary << "': " << std::strerror(spawn_error));
+  }
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0) {
     MVS2_CHECK(errno == EINTR, "waiting for '" << binary << "' failed: " << std::strerror(errno));
