@@ -71,4 +71,10 @@ if(MVS2_BUILD_TESTS)
     LIBS mvs2_pipeline mvs2_synth mvs2_network ${TORCH_LIBRARIES} ${OpenCV_LIBS})
   target_include_directories(pipeline_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
   add_dependencies(pipeline_test mvs2-pipeline mvs2)
+  # The real binary killed at random moments, on a full disk and on read-only folders (mounts need root).
+  mvs2_test(soak_test
+    SOURCES
+      soak_test.cc
+    LIBS mvs2_pipeline mvs2_synth mvs2_network ${TORCH_LIBRARIES})
+  add_dependencies(soak_test mvs2-pipeline)
 endif()
