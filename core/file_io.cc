@@ -46,6 +46,14 @@ void SyncFolder(const std::string& dir) {
   }
 }
 
+// Why a stream write failed: the system's reason where the failed write() left one that a write can have
+// ("No space left on device"); errno is not the stream's to set, so any other value is not trusted.
+std::string WriteError() {
+  const int error = errno;
+  if (error == ENOSPC || error == EDQUOT || error == EFBIG || error == EIO) return std::strerror(error);
+  return "the stream failed (disk full?)";
+}
+
 void RemoveQuietly(const std::string& path) {
   std::error_code ec;
   fs::remove(path, ec);
@@ -82,11 +90,12 @@ void WriteFileAtomic(const std::string& path, const std::function<void(std::ostr
   try {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     MVS2_CHECK(out.is_open(), path << ": cannot open for writing: " << std::strerror(errno));
+    errno = 0;
     writer(out);
     out.flush();
-    MVS2_CHECK(out.good(), path << ": write failed (disk full?)");
+    MVS2_CHECK(out.good(), path << ": write failed: " << WriteError());
     out.close();
-    MVS2_CHECK(!out.fail(), path << ": closing the written file failed (disk full?)");
+    MVS2_CHECK(!out.fail(), path << ": closing the written file failed: " << WriteError());
   } catch (...) {
     RemoveQuietly(tmp);
     throw;
@@ -117,11 +126,12 @@ namespace {
 void WriteTemporary(const std::string& tmp, const std::string& path, const std::function<void(std::ostream&)>& writer) {
   std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
   MVS2_CHECK(out.is_open(), path << ": cannot open for writing: " << std::strerror(errno));
+  errno = 0;
   writer(out);
   out.flush();
-  MVS2_CHECK(out.good(), path << ": write failed (disk full?)");
+  MVS2_CHECK(out.good(), path << ": write failed: " << WriteError());
   out.close();
-  MVS2_CHECK(!out.fail(), path << ": closing the written file failed (disk full?)");
+  MVS2_CHECK(!out.fail(), path << ": closing the written file failed: " << WriteError());
   SyncFile(tmp, path);
 }
 
