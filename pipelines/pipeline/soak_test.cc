@@ -544,5 +544,74 @@ TEST_F(SoakTest, TwentyKillsAtRandomMomentsOfEveryStage) {
   EXPECT_GE(killed, 15) << "most planned kills must land before the run ends";
 }
 
+
+// A filesystem that fills up in the depth stage (2 MB: the undistorted images fit, the maps do not), with the
+// free-space check off: one line naming the file and the reason, nothing half-written, no record of the stage;
+// with room again the rerun finishes with the uninterrupted result. The check itself stops it earlier.
+TEST_F(SoakTest, AFullDiskStopsWithOneLineAndARerunWithRoomFinishes) {
+  test::TempDir tmp;
+  Mount mount;
+  const std::string small = tmp / "small", out = small + "/out";
+  MOUNT_OR_SKIP(mount.Tmpfs(small, "2m"), mount);
+  const test::CommandResult reference = Run(Args(tmp / "reference", Tiny()));
+  ASSERT_EQ(reference.exit_code, 0) << reference.output;
+
+  const std::vector<std::string> args = Args(out, Tiny({"--min_free_space_gb", "0"}));
+  const test::CommandResult full = Run(args);
+  ExpectOneLineError(full, {out + "/stereo/", "No space left on device"});
+  EXPECT_TRUE(fs::exists(pipeline::RecordPath(out, "undistort"))) << "the images were meant to fit";
+  EXPECT_FALSE(fs::exists(pipeline::RecordPath(out, "depth")));
+  EXPECT_EQ(TemporaryFiles(out), std::vector<std::string>());
+  ExpectNothingHalfWritten(out, tmp / "scratch", "after the disk filled up");
+
+  ASSERT_TRUE(mount.Remount(small, "64m", false)) << mount.why();
+  const test::CommandResult rerun = Run(args);
+  ASSERT_EQ(rerun.exit_code, 0) << rerun.output;
+  EXPECT_NE(rerun.output.find("undistort: done before, skipped"), std::string::npos) << rerun.output;
+  EXPECT_EQ(ReadFile(out + "/fused.ply"), ReadFile(tmp / "reference/fused.ply"));
+  EXPECT_EQ(ReadFile(out + "/fused.ply.vis"), ReadFile(tmp / "reference/fused.ply.vis"));
+
+  // Without --min_free_space_gb 0 the estimate stops it before the undistortion, in as many words.
+  const std::string other = tmp / "other";
+  MOUNT_OR_SKIP(mount.Tmpfs(other, "2m"), mount);
+  const test::CommandResult checked = Run(Args(other + "/out", Tiny()));
+  ExpectOneLineError(checked, {"no space left for the undistort stage: " + other + "/out has 0.00 GB free, it needs "
+                               "about 0.10 GB; free some space or choose another output folder"});
+  EXPECT_FALSE(fs::exists(pipeline::RecordPath(other + "/out", "undistort")));
+}
+
+// A read-only OUT (a read-only mount: root ignores permissions), new or holding a finished run, and a read-only
+// OUT/.mvs2: one line naming the folder and the reason, and nothing written.
+TEST_F(SoakTest, AReadOnlyOutputFolderStopsWithOneLineAndWritesNothing) {
+  test::TempDir tmp;
+  Mount mount;
+  const std::string ro = tmp / "ro";
+  MOUNT_OR_SKIP(mount.Tmpfs(ro, "256m"), mount);
+  // A new OUT on a read-only filesystem.
+  ASSERT_TRUE(mount.Remount(ro, "256m", true)) << mount.why();
+  ExpectOneLineError(Run(Args(ro + "/new", Tiny())), {ro + "/new", "Read-only file system"});
+  EXPECT_FALSE(fs::exists(ro + "/new"));
+
+  // A finished OUT, then the filesystem read-only: the same run and one with another fusion option.
+  ASSERT_TRUE(mount.Remount(ro, "256m", false)) << mount.why();
+  const std::string out = ro + "/out";
+  const test::CommandResult first = Run(Args(out, Tiny()));
+  ASSERT_EQ(first.exit_code, 0) << first.output;
+  ASSERT_TRUE(mount.Remount(ro, "256m", true)) << mount.why();
+  const auto before = Snapshot(out);
+  ExpectOneLineError(Run(Args(out, Tiny())), {out + "/.mvs2", "Read-only file system"});
+  ExpectOneLineError(Run(Args(out, Tiny({"--min_num_pixels", "2"}))), {out + "/.mvs2", "Read-only file system"});
+  EXPECT_TRUE(Snapshot(out) == before) << "files changed in a read-only OUT";
+
+  // Only OUT/.mvs2 read-only (a read-only bind mount of itself), OUT writable.
+  const std::string out2 = tmp / "out2";
+  const test::CommandResult second = Run(Args(out2, Tiny()));
+  ASSERT_EQ(second.exit_code, 0) << second.output;
+  MOUNT_OR_SKIP(mount.ReadOnlyBind(out2 + "/.mvs2"), mount);
+  const auto before2 = Snapshot(out2);
+  ExpectOneLineError(Run(Args(out2, Tiny({"--min_num_pixels", "2"}))), {out2 + "/.mvs2", "Read-only file system"});
+  EXPECT_TRUE(Snapshot(out2) == before2) << "files changed beside a read-only OUT/.mvs2";
+}
+
 }  // namespace
 }  // namespace mvs2
