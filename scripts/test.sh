@@ -16,4 +16,6 @@ fi
 cmake --build "$build" -j "$jobs"
 # The browser test of the report viewer fails here, instead of skipping, when Chromium or Node.js is missing.
 export MVS2_REQUIRE_BROWSER=1
+# soak_test mounts small and read-only tmpfs folders (root): here a missing permission fails instead of skipping.
+export MVS2_REQUIRE_MOUNTS=1
 ctest --test-dir "$build" --output-on-failure -j "$jobs" "$@"
