@@ -130,7 +130,7 @@ std::vector<std::string> TemporaryFiles(const std::string& dir) {
 // and a kill -9 at a chosen moment.
 struct KillPlan {
   std::string stage;     // "" = never; "startup" = counted from the spawn; else from the stage's first line
-  double offset = 0.0;   // seconds after that
+  double offset = 0.0;   // seconds after that, or when the stage's "done" line appears if that comes first
 };
 struct WatchedRun {
   int exit_code = -1;  // 128 + 9 when killed
@@ -180,7 +180,11 @@ WatchedRun RunWatched(const std::vector<std::string>& args, const std::string& l
       const std::string stage = m[1];
       if (!run.started.count(stage)) run.started[stage] = now;
       if (m[2].str().rfind("done ", 0) == 0) run.finished[stage] = now;
-      if (!kill_at && stage == plan.stage) kill_at = now + plan.offset;
+      if (stage != plan.stage) continue;
+      if (!kill_at) kill_at = now + plan.offset;
+      // A stage that ends sooner than in the measured run (the depth stage resuming views, or one skipped) is
+      // killed at its end rather than somewhere later, so that every later stage keeps its kills.
+      if (m[2].str().rfind("done ", 0) == 0) kill_at = std::min(*kill_at, now);
     }
   };
   int status = 0;
