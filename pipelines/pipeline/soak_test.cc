@@ -336,7 +336,9 @@ void ExpectNothingHalfWritten(const std::string& out, const std::string& scratch
 // No process of the killed run (a colmap step it started) still works in OUT: it would race the rerun.
 void ExpectNoProcessLeftIn(const std::string& out) {
   std::vector<std::string> left;
-  for (int attempt = 0; attempt < 200; ++attempt) {
+  // 100 ms for the kernel to deliver the colmap step's death signal: far less than a step runs, so one that
+  // merely finishes on its own is caught.
+  for (int attempt = 0; attempt < 10; ++attempt) {
     left.clear();
     for (const auto& entry : fs::directory_iterator("/proc")) {
       const std::string pid = entry.path().filename().string();
