@@ -22,6 +22,20 @@ set(CMAKE_DISABLE_FIND_PACKAGE_VTK ON)
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 
+# -DMVS2_FUZZ=ON: a build of the libFuzzer targets of tests/fuzz only (core, colmap_plugin and the targets, with
+# ASan and UBSan), not of the project; scripts/fuzz.sh configures it in build-fuzz/.
+option(MVS2_FUZZ "Build only the libFuzzer targets of tests/fuzz (needs clang)" OFF)
+if(MVS2_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "MVS2_FUZZ=ON needs clang (libFuzzer), but the C++ compiler is ${CMAKE_CXX_COMPILER_ID} "
+                        "(${CMAKE_CXX_COMPILER}): configure a fresh build folder with CC=clang CXX=clang++")
+  endif()
+  set(MVS2_BUILD_TESTS OFF)  # no GoogleTest here; the regression test runs in the normal build
+  # Coverage instrumentation for every object; the fuzz_* executables add libFuzzer's main when they link.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 option(MVS2_BUILD_TESTS "Build the unit and integration tests" ON)
 
 # Project-wide warnings, applied per target so third-party code is not affected.
@@ -59,6 +73,12 @@ endif()
 
 add_subdirectory(core)
 add_subdirectory(colmap_plugin)
+if(MVS2_FUZZ OR MVS2_BUILD_TESTS)
+  add_subdirectory(tests/fuzz)
+endif()
+if(MVS2_FUZZ)
+  return()
+endif()
 add_subdirectory(fusion)
 add_subdirectory(network)
 add_subdirectory(bench)
