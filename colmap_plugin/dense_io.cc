@@ -386,7 +386,10 @@ std::vector<FusedPoint> ReadFusedPly(const std::string& path) {
       point.xyz[k] = static_cast<float>(PlyValue(record + xyz[k]->offset, xyz[k]->type));
       if (normal[k] != nullptr) point.normal[k] = static_cast<float>(PlyValue(record + normal[k]->offset, normal[k]->type));
       if (rgb[k] != nullptr) {
-        point.rgb[k] = static_cast<uint8_t>(std::clamp(PlyValue(record + rgb[k]->offset, rgb[k]->type), 0.0, 255.0));
+        // NaN survives the clamp, and casting it to an integer is undefined behaviour.
+        const double value = PlyValue(record + rgb[k]->offset, rgb[k]->type);
+        MVS2_CHECK(!std::isnan(value), path << ": vertex " << i << ": colour '" << rgb_names[k] << "' is NaN");
+        point.rgb[k] = static_cast<uint8_t>(std::clamp(value, 0.0, 255.0));
       }
     }
     MVS2_CHECK(point.xyz.allFinite() && point.normal.allFinite(),

@@ -3,9 +3,11 @@
 #include <algorithm>
 #include <array>
 #include <cerrno>
+#include <cmath>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
+#include <limits>
 #include <fstream>
 #include <sstream>
 
@@ -164,11 +166,30 @@ struct Sink {
   bool wants_faces() const { return triangles != nullptr; }
 };
 
-// Appends the fan triangulation of a polygon (its first vertex with each following edge).
-void AddPolygon(const std::vector<double>& polygon, Sink* sink) {
+// Appends the fan triangulation of a polygon (its first vertex with each following edge). Indices come as doubles
+// from any property type: one that is not an integer in [0, 2^32) is an error here, before the cast (which would
+// be undefined behaviour); ReadPlyMesh checks them against the vertex count.
+void AddPolygon(const std::string& path, uint64_t record, const std::vector<double>& polygon, Sink* sink) {
+  for (size_t j = 0; j < polygon.size(); ++j) {
+    const double index = polygon[j];
+    MVS2_CHECK(index >= 0 && index <= std::numeric_limits<uint32_t>::max() && index == std::floor(index),
+               path << ": face " << record << ": vertex index " << j << " is " << index << ", not a vertex index");
+  }
   for (size_t j = 2; j < polygon.size(); ++j) {
     sink->triangles->push_back({static_cast<uint32_t>(polygon[0]), static_cast<uint32_t>(polygon[j - 1]),
                                 static_cast<uint32_t>(polygon[j])});
+  }
+}
+
+// Stores a value of vertex `record` with role 0-2 (x, y, z) or 3-5 (red, green, blue, clamped to [0, 255]). A NaN
+// colour is an error: clamping leaves it NaN, and casting NaN to an integer is undefined behaviour.
+void KeepVertexValue(const std::string& path, uint64_t record, const Property& property, int role, double value,
+                     Sink* sink) {
+  if (role < 3) {
+    (*sink->points)[record][role] = static_cast<float>(value);
+  } else if (sink->colors != nullptr) {
+    MVS2_CHECK(!std::isnan(value), path << ": vertex " << record << ": colour '" << property.name << "' is NaN");
+    (*sink->colors)[record][role - 3] = static_cast<uint8_t>(std::clamp(value, 0.0, 255.0));
   }
 }
 
@@ -204,16 +225,12 @@ void ReadAsciiBody(const std::string& path, const std::vector<Element>& elements
             if (!cursor->Read(property.type, &value)) fail(property);
             if (keep) polygon.push_back(value);
           }
-          if (keep) AddPolygon(polygon, sink);
+          if (keep) AddPolygon(path, i, polygon, sink);
           continue;
         }
         if (!cursor->Read(property.type, &value)) fail(property);
         if (!vertex || roles[k] < 0) continue;
-        if (roles[k] < 3) {
-          (*sink->points)[i][roles[k]] = static_cast<float>(value);
-        } else if (sink->colors != nullptr) {
-          (*sink->colors)[i][roles[k] - 3] = static_cast<uint8_t>(std::clamp(value, 0.0, 255.0));
-        }
+        KeepVertexValue(path, i, property, roles[k], value, sink);
       }
     }
   }
@@ -265,16 +282,12 @@ void ReadBinaryBody(const std::string& path, const std::vector<Element>& element
             if (!cursor->Read(property.type, &value)) fail();
             polygon.push_back(value);
           }
-          AddPolygon(polygon, sink);
+          AddPolygon(path, i, polygon, sink);
           continue;
         }
         if (!cursor->Read(property.type, &value)) fail();
         if (!vertex || roles[k] < 0) continue;
-        if (roles[k] < 3) {
-          (*sink->points)[i][roles[k]] = static_cast<float>(value);
-        } else if (sink->colors != nullptr) {
-          (*sink->colors)[i][roles[k] - 3] = static_cast<uint8_t>(std::clamp(value, 0.0, 255.0));
-        }
+        KeepVertexValue(path, i, property, roles[k], value, sink);
       }
     }
   }
