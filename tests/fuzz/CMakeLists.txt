@@ -1,7 +1,9 @@
 # The fuzzed readers as functions over bytes (targets.h): linked by the regression test in every build and, with
 # -DMVS2_FUZZ=ON (clang), by one libFuzzer executable per target and the seed writer. See README.md.
 add_library(mvs2_fuzz_targets STATIC targets.cc)
-target_link_libraries(mvs2_fuzz_targets PUBLIC mvs2_colmap_plugin)
+# libtiff: the header check of the image target's known bug (targets.cc, kKnownBugPixels).
+find_package(TIFF REQUIRED)
+target_link_libraries(mvs2_fuzz_targets PUBLIC mvs2_colmap_plugin PRIVATE TIFF::TIFF)
 mvs2_target_warnings(mvs2_fuzz_targets)
 
 if(MVS2_FUZZ)
