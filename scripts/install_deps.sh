@@ -33,6 +33,9 @@ TEST_PACKAGES=(
   time
   # pipeline report test: loads report.html in headless Chromium
   chromium
+  # scripts/fuzz.sh: clang with libFuzzer and the sanitizer runtimes (-fsanitize=fuzzer,address,undefined), and
+  # llvm-symbolizer for readable stacks in sanitizer reports
+  clang libclang-rt-14-dev llvm
 )
 case "${1:-}" in
   "") PACKAGES+=("${TEST_PACKAGES[@]}") ;;

@@ -1,6 +1,9 @@
 #!/usr/bin/env bash
 # Installs dependencies, configures and builds (incrementally when build/ exists; through ccache when present),
-# then runs every test. Usage: scripts/test.sh [extra ctest arguments]
+# then runs every test, then the torch-free unit tests under ASan+UBSan (scripts/sanitize.sh, build-asan/) and
+# the fuzz targets for a fixed number of executions (scripts/fuzz.sh, build-fuzz/; docs/RELIABILITY.md).
+# Usage: scripts/test.sh [extra ctest arguments]   (they apply to the normal tests only)
+# MVS2_SKIP_SANITIZERS=1 stops after the normal tests.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${MVS2_BUILD_DIR:-$root/build}"
@@ -17,3 +20,6 @@ cmake --build "$build" -j "$jobs"
 # The browser test of the report viewer fails here, instead of skipping, when Chromium or Node.js is missing.
 export MVS2_REQUIRE_BROWSER=1
 ctest --test-dir "$build" --output-on-failure -j "$jobs" "$@"
+[ "${MVS2_SKIP_SANITIZERS:-0}" = 1 ] && exit 0
+"$root/scripts/sanitize.sh"
+"$root/scripts/fuzz.sh"
