@@ -64,12 +64,12 @@ for target in "${targets[@]}"; do
   mkdir -p "$corpus" "$artifacts" "$(dirname "$log")"
   inputs=("$corpus" "$build/seeds/$target")
   [ -d "$root/tests/fuzz/regressions/$target" ] && inputs+=("$root/tests/fuzz/regressions/$target")
-  # -malloc_limit_mb: no reader may ask for 256 MB at once for an input of a few KB (a count or a size from a
+  # -malloc_limit_mb: no reader may ask for 64 MB at once for an input of a few KB (a count or a size from a
   # header trusted before the file's size backs it); -timeout: seconds per input, a hang otherwise.
   start=$(date +%s%N)
   rc=0
   "$bin/fuzz_$target" -runs="$runs" -seed="$seed" -max_len="$max_len" -timeout=10 -rss_limit_mb=2048 \
-    -malloc_limit_mb=256 -print_final_stats=1 -artifact_prefix="$artifacts/" "${inputs[@]}" >"$log" 2>&1 || rc=$?
+    -malloc_limit_mb=64 -print_final_stats=1 -artifact_prefix="$artifacts/" "${inputs[@]}" >"$log" 2>&1 || rc=$?
   seconds=$(( ($(date +%s%N) - start) / 1000000 ))
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
   cov_start=$(sed -n 's/.*INITED cov: \([0-9]*\).*/\1/p' "$log" | tail -1)

@@ -198,7 +198,7 @@ void RunConsistencyGraph(const std::string& bytes) {
 // 100-byte file asks for 2.7-4 GB. Until it checks the size against the data, inputs whose header announces
 // more than kKnownBugPixels are rejected here, so that the target keeps fuzzing everything else instead of
 // stopping at the first such input (regressions/image/oversized_*). Remove with the fix.
-constexpr uint64_t kKnownBugPixels = uint64_t{1} << 24;  // 64 MB as RGBA, far beyond what max_len encodes
+constexpr uint64_t kKnownBugPixels = uint64_t{1} << 22;  // 16 MB as RGBA: more than max_len can encode
 
 uint32_t BigEndian(const std::string& bytes, size_t at, int size) {
   uint32_t value = 0;
