@@ -20,6 +20,11 @@ cmake --build "$build" -j "$jobs"
 # The browser test of the report viewer fails here, instead of skipping, when Chromium or Node.js is missing.
 export MVS2_REQUIRE_BROWSER=1
 ctest --test-dir "$build" --output-on-failure -j "$jobs" "$@"
+echo "test.sh: build and tests in $SECONDS s"
 [ "${MVS2_SKIP_SANITIZERS:-0}" = 1 ] && exit 0
+start=$SECONDS
 "$root/scripts/sanitize.sh"
+echo "test.sh: sanitizer build and tests in $((SECONDS - start)) s"
+start=$SECONDS
 "$root/scripts/fuzz.sh"
+echo "test.sh: fuzzing in $((SECONDS - start)) s; all in $SECONDS s"
