@@ -59,6 +59,7 @@ size_t ReserveHeapOnHugePages() {
 }
 
 void InitProcess() {
+  if (kSanitizerAllocator) return;
   if (!KeepLargeAllocationsInHeap()) {
     std::cerr << "warning: could not tune malloc; large allocations may be slow" << std::endl;
   }

@@ -33,7 +33,23 @@ constexpr size_t kHugePage = size_t{2} << 20;
 // Best effort; returns the bytes advised (0 when the range holds no whole huge page or the kernel refused).
 size_t AdviseHugePages(const void* data, size_t bytes);
 
-// KeepLargeAllocationsInHeap() and anything else every executable needs at start-up.
+// True in builds with AddressSanitizer (scripts/sanitize.sh, scripts/fuzz.sh): its allocator replaces glibc's,
+// so the mallopt() settings above do not apply, and reserving the heap would only make it map and poison
+// the shadow of GBs in every process (10 s per test).
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kSanitizerAllocator = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr bool kSanitizerAllocator = true;
+#else
+constexpr bool kSanitizerAllocator = false;
+#endif
+#else
+constexpr bool kSanitizerAllocator = false;
+#endif
+
+// KeepLargeAllocationsInHeap() (not under kSanitizerAllocator) and anything else every executable needs at
+// start-up.
 void InitProcess();
 
 }  // namespace mvs2

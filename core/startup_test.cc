@@ -16,6 +16,7 @@ namespace {
 
 // The shared test main already called InitProcess(); a 256 MB block must then come from the heap, not mmap.
 TEST(Startup, LargeBlocksComeFromTheHeap) {
+  if (kSanitizerAllocator) GTEST_SKIP() << "AddressSanitizer's allocator replaces glibc's malloc";
   ASSERT_TRUE(KeepLargeAllocationsInHeap());
   const size_t mapped_before = mallinfo2().hblkhd;
   constexpr size_t kBytes = 256u << 20;
@@ -37,6 +38,7 @@ long MinorFaults() {
 // The heap is on transparent huge pages: touching 64 MB of a new block takes a few dozen 2 MB faults, not the
 // 16384 of 4 KB pages. Skipped where the kernel has THP off.
 TEST(Startup, HeapIsOnHugePages) {
+  if (kSanitizerAllocator) GTEST_SKIP() << "AddressSanitizer's allocator replaces glibc's malloc";
   std::ifstream mode_file("/sys/kernel/mm/transparent_hugepage/enabled");
   std::string mode;
   std::getline(mode_file, mode);
