@@ -47,7 +47,9 @@ TEST(FuzzRegression, EveryFolderNamesATarget) {
   std::set<std::string> names;
   for (const fuzz::Target& target : fuzz::Targets()) names.insert(target.name);
   for (const auto& entry : fs::directory_iterator(RegressionDir())) {
-    if (entry.is_directory()) EXPECT_TRUE(names.count(entry.path().filename().string())) << entry.path();
+    if (entry.is_directory()) {
+      EXPECT_TRUE(names.count(entry.path().filename().string())) << entry.path();
+    }
   }
 }
 

@@ -134,7 +134,9 @@ void RunSparseModel(const std::string& bytes, colmap::ModelFormat format) {
   }
   const colmap::Reconstruction model = colmap::ReadSparseModel(dir.string());
   colmap::ToViewSet(model);
-  colmap::ComputeModelStats(model);
+  colmap::DepthRangeOptions depth_options;
+  depth_options.min_num_points = 2;  // the tiny model's images see 3 or 4 points
+  colmap::ComputeModelStats(model, depth_options);
 }
 
 void RunSparseBin(const std::string& bytes) { RunSparseModel(bytes, colmap::ModelFormat::kBinary); }
@@ -158,9 +160,15 @@ void RunBoth(const std::function<void()>& first, const std::function<void()>& se
   if (!error.empty()) throw Error(error);
 }
 
+// A map file is a depth or a normal map: the input is rejected when both readers reject it.
 void RunDenseMap(const std::string& bytes) {
   const std::string path = PutInput("map.bin", bytes).string();
-  RunBoth([&] { colmap::ReadDepthMap(path); }, [&] { colmap::ReadNormalMap(path); });
+  try {
+    colmap::ReadDepthMap(path);
+    return;
+  } catch (const Error&) {
+  }
+  colmap::ReadNormalMap(path);
 }
 
 void RunPatchMatchConfig(const std::string& bytes) {
