@@ -73,14 +73,15 @@ for target in "${targets[@]}"; do
   seconds=$(( ($(date +%s%N) - start) / 1000000 ))
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
   cov_start=$(sed -n 's/.*INITED cov: \([0-9]*\).*/\1/p' "$log" | tail -1)
-  cov_end=$(grep -E '^#[0-9]+' "$log" | sed -n 's/.* cov: \([0-9]*\).*/\1/p' | tail -1)
-  corp=$(grep -E '^#[0-9]+' "$log" | sed -n 's/.* corp: \([0-9]*\).*/\1/p' | tail -1)
+  # (|| true: a target that dies before its first status line has none, and the report below must still run)
+  cov_end=$(grep -E '^#[0-9]+' "$log" | sed -n 's/.* cov: \([0-9]*\).*/\1/p' | tail -1 || true)
+  corp=$(grep -E '^#[0-9]+' "$log" | sed -n 's/.* corp: \([0-9]*\).*/\1/p' | tail -1 || true)
   printf '%-18s %9s %5d.%d %9s %9s %8s\n' "$target" "${execs:-?}" $((seconds / 1000)) $((seconds % 1000 / 100)) "${cov_start:-?}" "${cov_end:-?}" "${corp:-?}"
   if [ "$rc" -ne 0 ] || grep -qE 'ERROR: (AddressSanitizer|LeakSanitizer|libFuzzer)|runtime error:|SUMMARY: ' "$log"; then
     failed+=("$target")
     echo "---- fuzz_$target failed (exit $rc); log $log; input(s) in $artifacts/:"
-    grep -nE 'ERROR:|runtime error:|SUMMARY:|uncaught|Test unit written' "$log" | head -20
-    grep -E '^ +#[0-9]+ ' "$log" | head -15
+    grep -nE 'ERROR:|runtime error:|SUMMARY:|uncaught|Test unit written' "$log" | head -20 || true
+    grep -E '^ +#[0-9]+ ' "$log" | head -15 || true
     echo "---- reproduce: $bin/fuzz_$target ARTIFACT; once fixed, commit it to tests/fuzz/regressions/$target/"
   fi
 done
