@@ -1,6 +1,9 @@
 #!/usr/bin/env bash
 # Installs dependencies, configures and builds (incrementally when build/ exists; through ccache when present),
-# then runs every test. Usage: scripts/test.sh [extra ctest arguments]
+# then runs every test, then the torch-free unit tests under ASan+UBSan (scripts/sanitize.sh, build-asan/) and
+# the fuzz targets for a fixed number of executions (scripts/fuzz.sh, build-fuzz/; docs/RELIABILITY.md).
+# Usage: scripts/test.sh [extra ctest arguments]   (they apply to the normal tests only)
+# MVS2_SKIP_SANITIZERS=1 stops after the normal tests.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${MVS2_BUILD_DIR:-$root/build}"
@@ -19,3 +22,11 @@ export MVS2_REQUIRE_BROWSER=1
 # soak_test mounts small and read-only tmpfs folders (root): here a missing permission fails instead of skipping.
 export MVS2_REQUIRE_MOUNTS=1
 ctest --test-dir "$build" --output-on-failure -j "$jobs" "$@"
+echo "test.sh: build and tests in $SECONDS s"
+[ "${MVS2_SKIP_SANITIZERS:-0}" = 1 ] && exit 0
+start=$SECONDS
+"$root/scripts/sanitize.sh"
+echo "test.sh: sanitizer build and tests in $((SECONDS - start)) s"
+start=$SECONDS
+"$root/scripts/fuzz.sh"
+echo "test.sh: fuzzing in $((SECONDS - start)) s; all in $SECONDS s"
