@@ -37,6 +37,18 @@ void CheckSize(const std::string& path, const char* format, long long width, lon
                   << " is not valid: at most " << kMaxDimension << " pixels a side and " << kMaxPixels << " in all)");
 }
 
+// The decoders' own backstop, on the size the codec library itself parsed (the header checks of ProbeImage may
+// not parse every file the library reads): at most `pixels_per_byte` pixels per byte of the file, plus slack.
+// The ratios are the loosest a codec can reach (1-bit deflate PNG, arithmetic-coded JPEG), so no real file is
+// refused; a few hundred bytes still cannot ask for gigabytes.
+void CheckDecodeBound(const std::string& path, const char* format, long long width, long long height,
+                      size_t file_bytes, double pixels_per_byte) {
+  const double pixels = static_cast<double>(width) * static_cast<double>(height);
+  MVS2_CHECK(pixels <= pixels_per_byte * static_cast<double>(file_bytes) + 65536.0,
+             path << ": cannot decode " << format << ": header says " << width << "x" << height
+                  << ", more than a " << file_bytes << "-byte file can hold");
+}
+
 // OpenCV's fixed-point grey weights (imgcodecs utils.cpp, icvCvt_BGR2Gray_8u_C3C1R), rounded.
 inline uint8_t Grey(int r, int g, int b) { return static_cast<uint8_t>((b * 1868 + g * 9617 + r * 4899 + 8192) >> 14); }
 
@@ -121,6 +133,7 @@ void DecodePng(const std::string& path, const std::string& data, Image8<C>* imag
   int bit_depth = 0, color_type = 0;
   png_get_IHDR(png, info, &width, &height, &bit_depth, &color_type, nullptr, nullptr, nullptr);
   CheckSize(path, "PNG", width, height);
+  CheckDecodeBound(path, "PNG", width, height, state.data->size(), 8 * 1032.0);  // 1-bit samples, deflate's 1032:1
   if (bit_depth == 16) png_set_strip_16(png);  // the top 8 bits, as OpenCV
   png_set_strip_alpha(png);
   if (color_type == PNG_COLOR_TYPE_PALETTE) png_set_palette_to_rgb(png);
@@ -215,6 +228,7 @@ void DecodeJpeg(const std::string& path, const std::string& data, Image8<C>* ima
     cinfo.out_color_space = C == 3 ? JCS_RGB : JCS_GRAYSCALE;
   }
   CheckSize(path, "JPEG", cinfo.image_width, cinfo.image_height);
+  CheckDecodeBound(path, "JPEG", cinfo.image_width, cinfo.image_height, data.size(), cinfo.arith_code ? 65536.0 : 2048.0);
   jpeg_start_decompress(&cinfo);
   const int width = static_cast<int>(cinfo.output_width);
   const int height = static_cast<int>(cinfo.output_height);
@@ -315,6 +329,9 @@ void DecodeTiff(const std::string& path, Image8<C>* image) {
   TIFFGetField(tif, TIFFTAG_IMAGEWIDTH, &width);
   TIFFGetField(tif, TIFFTAG_IMAGELENGTH, &height);
   CheckSize(path, "TIFF", width, height);
+  std::error_code size_error;
+  const uintmax_t file_bytes = std::filesystem::file_size(path, size_error);
+  CheckDecodeBound(path, "TIFF", width, height, size_error ? 0 : static_cast<size_t>(file_bytes), 65536.0);
   char reason[1024] = {0};
   MVS2_CHECK(TIFFRGBAImageOK(tif, reason), path << ": cannot decode TIFF (libtiff: " << reason << ")");
   std::vector<uint32_t> raster(static_cast<size_t>(width) * height);

@@ -201,57 +201,11 @@ void RunConsistencyGraph(const std::string& bytes) {
   }
 }
 
-// KNOWN BUG, docs/RELIABILITY.md: colmap_plugin/image_codecs.cc allocates the whole image (PNG, JPEG: W*H*C
-// bytes; TIFF: a W*H*4 raster) from the header's size, up to 2^30 pixels, before it reads any pixel data, so a
-// 100-byte file asks for 2.7-4 GB. Until it checks the size against the data, inputs whose header announces
-// more than kKnownBugPixels are rejected here, so that the target keeps fuzzing everything else instead of
-// stopping at the first such input (regressions/image/oversized_*). Remove with the fix.
-constexpr uint64_t kKnownBugPixels = uint64_t{1} << 22;  // 16 MB as RGBA: more than max_len can encode
-
-uint32_t BigEndian(const std::string& bytes, size_t at, int size) {
-  uint32_t value = 0;
-  for (int k = 0; k < size; ++k) value = value << 8 | static_cast<uint8_t>(bytes[at + k]);
-  return value;
-}
-
-// width * height from a PNG, JPEG or TIFF header; 0 when there is none to be found.
-uint64_t HeaderPixels(const std::string& bytes, const std::string& path) {
-  if (bytes.size() >= 24 && bytes.compare(0, 8, "\x89PNG\r\n\x1a\n", 8) == 0 && bytes.compare(12, 4, "IHDR") == 0) {
-    return uint64_t{BigEndian(bytes, 16, 4)} * BigEndian(bytes, 20, 4);
-  }
-  if (bytes.size() >= 4 && static_cast<uint8_t>(bytes[0]) == 0xFF && static_cast<uint8_t>(bytes[1]) == 0xD8) {
-    uint64_t largest = 0;  // every SOF marker: libjpeg takes the first, a scan of all is simpler and safe
-    for (size_t pos = 2; pos + 9 <= bytes.size(); ++pos) {
-      const uint8_t marker = static_cast<uint8_t>(bytes[pos + 1]);
-      if (static_cast<uint8_t>(bytes[pos]) == 0xFF && marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 &&
-          marker != 0xC8 && marker != 0xCC) {
-        largest = std::max<uint64_t>(largest, uint64_t{BigEndian(bytes, pos + 5, 2)} * BigEndian(bytes, pos + 7, 2));
-      }
-    }
-    return largest;
-  }
-  if (bytes.size() >= 4 && (bytes.compare(0, 4, "II*\0", 4) == 0 || bytes.compare(0, 4, "MM\0*", 4) == 0)) {
-    TIFFSetErrorHandler(nullptr);
-    TIFFSetWarningHandler(nullptr);
-    TIFF* tif = TIFFOpen(path.c_str(), "rm");
-    if (tif == nullptr) return 0;
-    uint32_t width = 0, height = 0;
-    TIFFGetField(tif, TIFFTAG_IMAGEWIDTH, &width);
-    TIFFGetField(tif, TIFFTAG_IMAGELENGTH, &height);
-    TIFFClose(tif);
-    return uint64_t{width} * height;
-  }
-  return 0;
-}
-
 void RunImage(const std::string& bytes) {
   std::string why;
   colmap::JpegIsComplete(bytes, &why);
   colmap::PngIsComplete(bytes, &why);
   const std::string path = PutInput("image", bytes).string();
-  const uint64_t pixels = HeaderPixels(bytes, path);
-  MVS2_CHECK(pixels <= kKnownBugPixels, "fuzz: known bug, not read: the header announces " << pixels
-                                            << " pixels (image_codecs.cc allocates them before reading)");
   RunBoth([&] { colmap::ReadImage(path); }, [&] { colmap::ReadMask(path); });
 }
 
