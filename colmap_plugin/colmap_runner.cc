@@ -93,7 +93,8 @@ std::string FindColmapBinary(const std::string& program) {
                  << "); " << kInstallAdvice);
 }
 
-ColmapRunResult RunLogged(const std::string& binary, const std::vector<std::string>& args, const std::string& log_path) {
+ColmapRunResult RunLogged(const std::string& binary, const std::vector<std::string>& args, const std::string& log_path,
+                          const std::string& working_dir) {
   CreateDirectories(fs::path(log_path).parent_path().string());
   {
     std::ofstream log(log_path, std::ios::app);
@@ -123,6 +124,8 @@ ColmapRunResult RunLogged(const std::string& binary, const std::vector<std::stri
   // `kill -9` of the pipeline never leaves a colmap step writing into the workspace after its lock is gone,
   // where a rerun would write the same files. Between fork and exec only async-signal-safe calls; an exec
   // failure comes back through a close-on-exec pipe.
+  // A relative binary would not be found from another working folder.
+  const std::string executable = working_dir.empty() ? binary : fs::absolute(binary).string();
   const pid_t parent = ::getpid();
   int error_pipe[2];
   MVS2_CHECK(::pipe2(error_pipe, O_CLOEXEC) == 0, "cannot start '" << binary << "': " << std::strerror(errno));
@@ -138,8 +141,9 @@ ColmapRunResult RunLogged(const std::string& binary, const std::vector<std::stri
                          ::dup2(log_fd, STDERR_FILENO) < 0 || ::dup2(null_fd, STDIN_FILENO) < 0)) {
       child_error = errno;
     }
+    if (!child_error && !working_dir.empty() && ::chdir(working_dir.c_str()) != 0) child_error = errno;
     if (!child_error) {
-      ::execve(binary.c_str(), argv.data(), envp.data());
+      ::execve(executable.c_str(), argv.data(), envp.data());
       child_error = errno;
     }
     [[maybe_unused]] const ssize_t n = ::write(error_pipe[1], &child_error, sizeof(child_error));
@@ -187,10 +191,10 @@ std::string TailOfFile(const std::string& path, int num_lines) {
 }
 
 ColmapRunResult RunColmapStep(const std::string& binary, const std::string& step, const std::vector<std::string>& args,
-                              const std::string& log_path) {
+                              const std::string& log_path, const std::string& working_dir) {
   std::vector<std::string> full_args = {step};
   full_args.insert(full_args.end(), args.begin(), args.end());
-  const ColmapRunResult result = RunLogged(binary, full_args, log_path);
+  const ColmapRunResult result = RunLogged(binary, full_args, log_path, working_dir);
   MVS2_CHECK(result.exit_code == 0, "colmap " << step << " failed with exit code " << result.exit_code
                                               << " (log: " << log_path << "); last lines of the log:\n"
                                               << TailOfFile(log_path, 15));

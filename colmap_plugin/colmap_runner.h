@@ -22,9 +22,11 @@ struct ColmapRunResult {
 };
 
 // Runs `binary args...` with stdout and stderr appended to `log_path` (created with its folder), and
-// QT_QPA_PLATFORM=offscreen unless the environment sets it. Does not throw on a non-zero exit; see
-// RunColmapStep for that.
-ColmapRunResult RunLogged(const std::string& binary, const std::vector<std::string>& args, const std::string& log_path);
+// QT_QPA_PLATFORM=offscreen unless the environment sets it, in `working_dir` when given (where a program that
+// writes temporaries into its current folder, like poisson_mesher's PR_XXXXXX files, leaves them; the paths in
+// `args` must then be absolute). Does not throw on a non-zero exit; see RunColmapStep for that.
+ColmapRunResult RunLogged(const std::string& binary, const std::vector<std::string>& args, const std::string& log_path,
+                          const std::string& working_dir = "");
 
 // The last `num_lines` lines of a file (empty when it cannot be read).
 std::string TailOfFile(const std::string& path, int num_lines);
@@ -32,7 +34,7 @@ std::string TailOfFile(const std::string& path, int num_lines);
 // Runs one colmap subcommand (`colmap STEP args...`), logging to `log_path`; throws when it exits non-zero,
 // naming the step, the exit code, the log file and its last lines.
 ColmapRunResult RunColmapStep(const std::string& binary, const std::string& step, const std::vector<std::string>& args,
-                              const std::string& log_path);
+                              const std::string& log_path, const std::string& working_dir = "");
 
 struct SfmOptions {
   // The colmap executable: a name searched on PATH or a path.

@@ -86,14 +86,20 @@ void Pipeline::RunMeshStage(StageRecord* record) {
     record->results["detail"] = "skipped: no points";
     return;
   }
-  // poisson_mesher writes in place, so it writes a temporary name that is renamed once complete.
-  const std::string tmp = (fs::path(out_) / ".mvs2" / "meshed-poisson.tmp.ply").string();
-  const std::string log_path = (fs::path(out_) / ".mvs2" / "logs" / "poisson_mesher.log").string();
+  // poisson_mesher writes in place, so it writes a temporary name that is renamed once complete. It runs in
+  // OUT/.mvs2, where its own temporaries (PR_XXXXXX, left behind when it is killed) stay inside OUT and are
+  // removed before the next mesh.
+  const fs::path work = fs::absolute(fs::path(out_) / ".mvs2");
+  for (const auto& entry : fs::directory_iterator(work)) {
+    if (entry.is_regular_file() && entry.path().filename().string().rfind("PR_", 0) == 0) RemoveAll(entry.path());
+  }
+  const std::string tmp = (work / "meshed-poisson.tmp.ply").string();
+  const std::string log_path = (work / "logs" / "poisson_mesher.log").string();
   try {
     colmap::RunColmapStep(settings_.colmap, "poisson_mesher",
-                          {"--log_to_stderr", "1", "--input_path", (fs::path(out_) / "fused.ply").string(),
+                          {"--log_to_stderr", "1", "--input_path", fs::absolute(fs::path(out_) / "fused.ply").string(),
                            "--output_path", tmp, "--PoissonMeshing.num_threads", "1"},
-                          log_path);
+                          log_path, work.string());
   } catch (const Error& e) {
     throw Error(FirstLine(e.what()));
   }

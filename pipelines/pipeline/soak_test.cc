@@ -463,6 +463,15 @@ TEST_F(SoakTest, TwentyKillsAtRandomMomentsOfEveryStage) {
   // The shipped weights: the tiny untrained network fuses too few points for colmap poisson_mesher (it crashes
   // on 3), and --mesh belongs in the soak.
   const std::vector<std::string> extra = {"--min_num_pixels", "2", "--mesh"};
+  // A killed poisson_mesher leaves its PR_XXXXXX temporaries in its working folder: that must be inside OUT.
+  auto poisson_leftovers = [] {
+    int count = 0;
+    for (const auto& entry : fs::directory_iterator(fs::current_path())) {
+      count += entry.path().filename().string().rfind("PR_", 0) == 0;
+    }
+    return count;
+  };
+  const int leftovers_before = poisson_leftovers();
   const WatchedRun reference = RunWatched(Args(tmp / "reference", extra), tmp / "reference.log", {});
   ASSERT_EQ(reference.exit_code, 0) << reference.log;
   for (const std::string& stage : kStages) {
@@ -548,6 +557,7 @@ TEST_F(SoakTest, TwentyKillsAtRandomMomentsOfEveryStage) {
             << " s, by stage:" << table.str() << std::endl;
   RecordProperty("kills_by_stage", table.str());
   EXPECT_GE(killed, 15) << "most planned kills must land before the run ends";
+  EXPECT_EQ(poisson_leftovers(), leftovers_before) << "a killed colmap poisson_mesher wrote outside OUT";
 }
 
 
