@@ -59,17 +59,23 @@ void RemoveQuietly(const std::string& path) {
   fs::remove(path, ec);
 }
 
-// Writes the stream of `writer` to `tmp` flushed to disk, not renamed; throws naming `path`.
+// Writes the stream of `writer` to `tmp` flushed to disk, not renamed; throws naming `path`, and then
+// `tmp` is gone.
 void WriteTemporary(const std::string& tmp, const std::string& path, const std::function<void(std::ostream&)>& writer) {
-  std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-  MVS2_CHECK(out.is_open(), path << ": cannot open for writing: " << std::strerror(errno));
-  errno = 0;
-  writer(out);
-  out.flush();
-  MVS2_CHECK(out.good(), path << ": write failed: " << WriteError());
-  out.close();
-  MVS2_CHECK(!out.fail(), path << ": closing the written file failed: " << WriteError());
-  SyncFile(tmp, path);
+  try {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    MVS2_CHECK(out.is_open(), path << ": cannot open for writing: " << std::strerror(errno));
+    errno = 0;
+    writer(out);
+    out.flush();
+    MVS2_CHECK(out.good(), path << ": write failed: " << WriteError());
+    out.close();
+    MVS2_CHECK(!out.fail(), path << ": closing the written file failed: " << WriteError());
+    SyncFile(tmp, path);
+  } catch (...) {
+    RemoveQuietly(tmp);
+    throw;
+  }
 }
 
 void RenameInto(const std::string& tmp, const std::string& path) {
@@ -104,12 +110,7 @@ std::string TemporaryPathFor(const std::string& path) {
 
 void WriteFileAtomic(const std::string& path, const std::function<void(std::ostream&)>& writer) {
   const std::string tmp = TemporaryPathFor(path);
-  try {
-    WriteTemporary(tmp, path, writer);
-  } catch (...) {
-    RemoveQuietly(tmp);
-    throw;
-  }
+  WriteTemporary(tmp, path, writer);
   RenameInto(tmp, path);
 }
 
@@ -163,12 +164,7 @@ AtomicFileSet::~AtomicFileSet() {
 
 void AtomicFileSet::Write(const std::string& path, const std::function<void(std::ostream&)>& writer) {
   const std::string tmp = TemporaryPathFor(path);
-  try {
-    WriteTemporary(tmp, path, writer);
-  } catch (...) {
-    RemoveQuietly(tmp);
-    throw;
-  }
+  WriteTemporary(tmp, path, writer);
   std::lock_guard<std::mutex> lock(mutex_);
   files_.emplace_back(tmp, path);
 }
