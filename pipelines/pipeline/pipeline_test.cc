@@ -15,14 +15,13 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <torch/torch.h>
 
 #include "colmap_plugin/dense_io.h"
 #include "colmap_plugin/sparse_model.h"
 #include "colmap_plugin/testing.h"
 #include "core/file_io.h"
-#include "network/checkpoint.h"
 #include "pipelines/pipeline/pipeline.h"
+#include "pipelines/pipeline/testing.h"
 #include "pipelines/synth/render.h"
 #include "pipelines/synth/writer.h"
 #include "tests/test_util.h"
@@ -32,16 +31,6 @@ namespace fs = std::filesystem;
 namespace mvs2 {
 namespace {
 
-network::NetworkOptions TinyNetwork() {
-  network::NetworkOptions options;
-  options.num_depths = 16;
-  options.base_channels = 2;
-  options.feature_channels = 4;
-  options.guidance_channels = 4;
-  options.regularizer_channels = 2;
-  options.spn_iterations = 2;
-  return options;
-}
 
 std::string Quote(const std::string& s) { return "'" + s + "'"; }
 
@@ -72,21 +61,8 @@ class PipelineTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new test::TempDir();
-    synth::SynthOptions options;
-    options.num_views = 6;
-    options.width = 160;
-    options.height = 120;
-    options.supersample = 1;
-    options.num_sparse_points = 1500;
-    options.num_gt_points = 3000;
-    options.occlusion_neighbors = 0;
-    options.num_threads = 2;
-    options.verbose = false;
-    synth::WriteSynthScene(synth::RenderScene(options), *dir_ / "scene");
-    torch::manual_seed(3);
-    network::MVS2Net model(TinyNetwork());
-    model->eval();
-    network::SaveCheckpoint(*dir_ / "tiny.ckpt", model);
+    pipeline::testing::WriteSmallScene(*dir_ / "scene");
+    pipeline::testing::WriteTinyCheckpoint(*dir_ / "tiny.ckpt");
   }
 
   // One uninterrupted run that other runs with the same options must reproduce byte for byte; made on first

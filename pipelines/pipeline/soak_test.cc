@@ -23,16 +23,13 @@
 #include <thread>
 
 #include <gtest/gtest.h>
-#include <torch/torch.h>
 
 #include "colmap_plugin/dense_io.h"
 #include "colmap_plugin/ply_io.h"
 #include "colmap_plugin/sparse_model.h"
 #include "core/file_io.h"
-#include "network/checkpoint.h"
 #include "pipelines/pipeline/stage_record.h"
-#include "pipelines/synth/render.h"
-#include "pipelines/synth/writer.h"
+#include "pipelines/pipeline/testing.h"
 #include "tests/test_util.h"
 
 extern char** environ;
@@ -211,28 +208,8 @@ class SoakTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new test::TempDir();
-    synth::SynthOptions options;  // pipeline_test's scene
-    options.num_views = kViews;
-    options.width = 160;
-    options.height = 120;
-    options.supersample = 1;
-    options.num_sparse_points = 1500;
-    options.num_gt_points = 3000;
-    options.occlusion_neighbors = 0;
-    options.num_threads = 2;
-    options.verbose = false;
-    synth::WriteSynthScene(synth::RenderScene(options), *dir_ / "scene");
-    network::NetworkOptions tiny;  // pipeline_test's untrained network
-    tiny.num_depths = 16;
-    tiny.base_channels = 2;
-    tiny.feature_channels = 4;
-    tiny.guidance_channels = 4;
-    tiny.regularizer_channels = 2;
-    tiny.spn_iterations = 2;
-    torch::manual_seed(3);
-    network::MVS2Net model(tiny);
-    model->eval();
-    network::SaveCheckpoint(*dir_ / "tiny.ckpt", model);
+    pipeline::testing::WriteSmallScene(*dir_ / "scene");  // pipeline_test's scene (kViews views)
+    pipeline::testing::WriteTinyCheckpoint(*dir_ / "tiny.ckpt");
   }
   static void TearDownTestSuite() { delete dir_; }
 
