@@ -12,6 +12,7 @@
 #include <Eigen/Geometry>
 
 #include "core/strings.h"
+#include "pipelines/pipeline/report.h"  // HtmlEscape
 #include "viewer_version.h"
 
 namespace mvs2 {
@@ -122,19 +123,6 @@ std::string Vec(const Eigen::Vector3d& v) {
 uint16_t Quantize(float value, float origin, double extent) {
   const double q = std::round((value - origin) / extent * 65535.0);
   return static_cast<uint16_t>(std::clamp(q, 0.0, 65535.0));
-}
-
-std::string Escape(const std::string& text) {
-  std::string out;
-  for (char c : text) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      default: out += c;
-    }
-  }
-  return out;
 }
 
 std::string WithThousands(size_t n) {
@@ -332,7 +320,7 @@ std::string ViewerHtml(const ViewerInput& input, const ViewerOptions& options, V
        << Base64(assets::orbit_controls) << "\"}}</script>\n";
   html << "<script type=\"module\">\n" << assets::viewer_js << "\n</script>\n";
   html << "<details class=\"credits\"><summary>The interactive view is drawn with three.js " << MVS2_THREE_VERSION
-       << " (MIT licence)</summary><pre>" << Escape(assets::three_license) << "</pre></details>\n";
+       << " (MIT licence)</summary><pre>" << HtmlEscape(assets::three_license) << "</pre></details>\n";
   html << "</section>\n";
   return html.str();
 }
