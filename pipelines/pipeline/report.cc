@@ -342,6 +342,9 @@ ReportSummary WriteReport(const std::string& html_path, const ReportInput& input
   }
   html << "</table>\n";
 
+  // The two viewpoints of the fixed renderings; the interactive view opens from the first.
+  const std::vector<PreviewCamera> previews =
+      PreviewCameras(points, views, input.preview_width, input.preview_height);
   if (input.viewer) {
     ViewerInput viewer;
     viewer.points = &points;
@@ -353,10 +356,9 @@ ReportSummary WriteReport(const std::string& html_path, const ReportInput& input
       mesh = colmap::ReadPlyMesh(mesh_path.string());
       viewer.mesh = &mesh;
     }
-    const std::vector<PreviewCamera> start = PreviewCameras(points, views, input.preview_width, input.preview_height);
-    viewer.eye = start.front().pose.center();
-    const Eigen::Vector3d forward = start.front().pose.viewing_direction();
-    viewer.up = -start.front().pose.R().row(1).transpose();
+    viewer.eye = previews.front().pose.center();
+    const Eigen::Vector3d forward = previews.front().pose.viewing_direction();
+    viewer.up = -previews.front().pose.R().row(1).transpose();
     // The target: where the cloud's centre is along the preview's line of sight.
     Eigen::AlignedBox3d box;
     for (const FusedPoint& p : points) box.extend(p.xyz.cast<double>());
@@ -378,7 +380,7 @@ ReportSummary WriteReport(const std::string& html_path, const ReportInput& input
   } else {
     html << "<div class=\"previews\">";
     int k = 0;
-    for (const PreviewCamera& camera : PreviewCameras(points, views, input.preview_width, input.preview_height)) {
+    for (const PreviewCamera& camera : previews) {
       html << "<figure>" << ImgTag(SplatPoints(points, camera.camera, camera.pose), "fused cloud " + camera.label,
                                    "preview preview" + std::to_string(k++))
            << "<figcaption>" << HtmlEscape(camera.label) << "</figcaption></figure>";
