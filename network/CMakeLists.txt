@@ -8,6 +8,7 @@ mvs2_library(mvs2_network
     consistency.cc
     default_weights.cc
     depth_inference.cc
+    depth_refinement.cc
     device.cc
     feature_net.cc
     homography.cc
@@ -36,6 +37,7 @@ if(MVS2_BUILD_TESTS)
       checkpoint_test.cc
       consistency_test.cc
       depth_inference_test.cc
+      depth_refinement_test.cc
       device_test.cc
       homography_test.cc
       losses_test.cc

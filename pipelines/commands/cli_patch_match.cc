@@ -153,6 +153,10 @@ int RunPatchMatchStereoCommand(int argc, char** argv) {
      "--PatchMatchStereo.cache_size when given")
     ("adapt_iters", po::value(&options.adapt_iters)->default_value(options.adapt_iters),
      "self-supervised fine-tuning steps on the scene first (0 = none)")
+    ("refine_views", po::value(&options.refine_views)->default_value(options.refine_views),
+     "photometric refinement of the depth at full resolution against this many neighbours (0 = off)")
+    ("refine_wide", po::value(&options.refine_wide)->default_value(options.refine_wide),
+     "the refinement's wide search where the photos do not confirm the network's depth: depths swept (0 = off)")
     ("mask_path", po::value(&options.mask_path),
      "masks MASK_PATH/NAME.png of the workspace images (zero = no depth), as --StereoFusion.mask_path")
     ("overwrite", po::bool_switch(&options.overwrite), "recompute maps that already exist")

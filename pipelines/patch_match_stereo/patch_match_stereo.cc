@@ -7,7 +7,9 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <iomanip>
 #include <iostream>
+#include <list>
 #include <sstream>
 
 #include <opencv2/imgproc.hpp>
@@ -25,6 +27,7 @@
 #include "core/strings.h"
 #include "network/adaptation.h"
 #include "network/default_weights.h"
+#include "network/depth_refinement.h"
 #include "network/scene_inference.h"
 
 namespace fs = std::filesystem;
@@ -80,6 +83,11 @@ void PatchMatchStereoOptions::Check() const {
   MVS2_CHECK(num_views >= 0, "patch_match_stereo: --num_views must be 0 (the checkpoint's) or at least 1, got "
                                  << num_views);
   MVS2_CHECK(adapt_iters >= 0, "patch_match_stereo: --adapt_iters must not be negative, got " << adapt_iters);
+  MVS2_CHECK(refine_views >= 0 && refine_views <= 16,
+             "patch_match_stereo: --refine_views must be in [0, 16] (0 = no refinement), got " << refine_views);
+  MVS2_CHECK(refine_wide == 0 || (refine_wide >= 3 && refine_wide <= 512),
+             "patch_match_stereo: --refine_wide must be 0 (off) or in [3, 512], got " << refine_wide);
+  MVS2_CHECK(refine_wide == 0 || refine_views > 0, "patch_match_stereo: --refine_wide needs --refine_views");
   MVS2_CHECK(num_threads == -1 || num_threads >= 1,
              "patch_match_stereo: --num_threads must be -1 (all cores) or at least 1, got " << num_threads);
   MVS2_CHECK(!memory_budget_gb || std::isfinite(*memory_budget_gb),
@@ -317,6 +325,47 @@ std::string AdaptToScene(const std::string& ws, const std::string& weights, cons
   return adapted.string();
 }
 
+// Grey images of the workspace at their views' sizes for the photometric refinement, the last `capacity` kept
+// (a reference and its neighbours are mostly the previous reference's too).
+class GreyCache {
+ public:
+  GreyCache(std::string workspace, size_t capacity) : workspace_(std::move(workspace)), capacity_(capacity) {}
+  const std::vector<float>& Get(const ViewSet& views, int v) {
+    for (auto it = entries_.begin(); it != entries_.end(); ++it) {
+      if (it->first != v) continue;
+      entries_.splice(entries_.begin(), entries_, it);
+      return entries_.front().second;
+    }
+    const RgbImage image = LoadImage((fs::path(workspace_) / "images" / views[v].name).string(), views[v].camera);
+    entries_.emplace_front(v, network::GreyFromRgb(image.data().data(), image.width(), image.height()));
+    while (entries_.size() > capacity_) entries_.pop_back();
+    return entries_.front().second;
+  }
+
+ private:
+  std::string workspace_;
+  size_t capacity_;
+  std::list<std::pair<int, std::vector<float>>> entries_;
+};
+
+// The network's depth of reference v refined photometrically against its first refine_views neighbours.
+DepthMap RefineAgainstNeighbours(const ViewSet& views, int v, const DepthMap& depth,
+                                 const PatchMatchStereoOptions& options, GreyCache* cache,
+                                 network::DepthRefinementStats* stats) {
+  network::RefinementView reference{views[v].camera, views[v].pose, cache->Get(views, v), views[v].depth_min,
+                                    views[v].depth_max};
+  std::vector<network::RefinementView> sources;
+  const size_t n = std::min(views[v].neighbors.size(), static_cast<size_t>(options.refine_views));
+  for (size_t k = 0; k < n; ++k) {
+    const int s = views[v].neighbors[k];
+    sources.push_back(network::RefinementView{views[s].camera, views[s].pose, cache->Get(views, s), 0.0, 0.0});
+  }
+  network::DepthRefinementOptions refine;
+  refine.num_threads = options.num_threads;
+  refine.wide_hypotheses = options.refine_wide;
+  return network::RefineDepth(reference, depth, sources, refine, stats);
+}
+
 double PeakRssGb() {
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
@@ -482,6 +531,15 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
   network_key << "weights " << HexDigest(Fnv1a64(ReadFile(weights))) << "|planes " << options.num_depths << "|views "
               << options.num_views << "|adapt " << options.adapt_iters << " seed "
               << (settings.adapt_seed ? std::to_string(*settings.adapt_seed) : "default");
+  if (options.refine_views > 0) {
+    // Only when on, so that maps made before the refinement existed keep their keys.
+    network::DepthRefinementOptions r;
+    r.wide_hypotheses = options.refine_wide;
+    network_key << "|refine " << options.refine_views << " wide " << r.wide_hypotheses << " "
+                << FormatExact(r.wide_min_ncc) << " " << r.window_radius << " " << r.window_step << " "
+                << r.num_hypotheses << " " << FormatExact(r.relative_step) << " " << FormatExact(r.min_ncc) << " "
+                << FormatExact(r.min_window_std);
+  }
   std::vector<std::string> raw_keys(views.size());
   for (const int v : references) {
     std::vector<std::string> sources;
@@ -555,6 +613,8 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
       const network::ImageLoader images = [&](int v) {
         return LoadImage((fs::path(ws) / "images" / views[v].name).string(), views[v].camera);
       };
+      GreyCache grey_cache(ws, 2 * options.refine_views + 2);
+      network::DepthRefinementStats refinement;
       inference.PredictRaw(views, raw_todo, images, [&](int v, network::RawViewDepth&& result) {
         const std::string& name = views[v].name;
         if (!mask_paths[v].empty()) {
@@ -566,6 +626,14 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
             result.confidence.data()[p] = 0.0f;
           }
         }
+        if (options.refine_views > 0) {
+          network::DepthRefinementStats refined;
+          result.depth = RefineAgainstNeighbours(views, v, result.depth, options, &grey_cache, &refined);
+          refinement.pixels += refined.pixels;
+          refinement.refined += refined.refined;
+          refinement.wide += refined.wide;
+          refinement.seconds += refined.seconds;
+        }
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "photometric"), result.depth);
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kNormal, "photometric"),
                                NormalsFromDepth(result.depth, views[v].camera));
@@ -575,6 +643,14 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
         records[v].geometric.clear();
         WriteMapRecord(RecordPath(ws, name), records[v]);
       });
+      if (options.refine_views > 0 && log != nullptr && refinement.pixels > 0) {
+        *log << "patch_match_stereo: photometric refinement moved " << refinement.refined << " of "
+             << refinement.pixels << " pixels with depth ("
+             << std::fixed << std::setprecision(1) << 100.0 * refinement.refined / refinement.pixels << "%)"
+             << std::defaultfloat;
+        if (options.refine_wide > 0) *log << ", and " << refinement.wide << " by the wide search";
+        *log << ", in " << Progress::FormatDuration(refinement.seconds) << std::endl;
+      }
     }
     if (!geometric_todo.empty()) {
       const network::DepthLoader raw_depths = [&](int v) {

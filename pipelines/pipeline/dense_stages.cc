@@ -37,6 +37,8 @@ void Pipeline::RunDepthStage(StageRecord* record) {
   pms.geom_consistency = true;
   pms.num_depths = settings_.preset.num_depths;
   pms.num_views = settings_.preset.num_views;
+  pms.refine_views = settings_.preset.refine_views;
+  pms.refine_wide = settings_.preset.refine_wide;
   pms.weights = settings_.weights;
   pms.device = options_.device;
   pms.num_threads = options_.num_threads;

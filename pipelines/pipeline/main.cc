@@ -50,6 +50,8 @@ int main(int argc, char** argv) {
     ("max_image_size", po::value<int>(), "longest image side for depth (undistorter downscales); -1 = keep")
     ("num_depths", po::value<int>(), "depth planes of the network")
     ("num_views", po::value<int>(), "source views per reference image; 0 = the weights' group size minus one (the presets' choice)")
+    ("refine_views", po::value<int>(), "photometric refinement of the network's depth at full resolution against this many neighbours; 0 = off")
+    ("refine_wide", po::value<int>(), "the refinement's wide search where the network's depth is not confirmed: depths swept; 0 = off")
     ("min_num_pixels", po::value<int>(), "fusion: views that must agree on a point")
     ("weights", po::value(&options.weights), "network checkpoint (default: models/mvs2_default.pt, $MVS2_WEIGHTS)")
     ("device", po::value(&options.device)->default_value(options.device), "cpu | cuda")
@@ -98,6 +100,8 @@ int main(int argc, char** argv) {
   SetIfGiven(vm, "max_image_size", &options.max_image_size);
   SetIfGiven(vm, "num_depths", &options.num_depths);
   SetIfGiven(vm, "num_views", &options.num_views);
+  SetIfGiven(vm, "refine_views", &options.refine_views);
+  SetIfGiven(vm, "refine_wide", &options.refine_wide);
   SetIfGiven(vm, "min_num_pixels", &options.min_num_pixels);
   SetIfGiven(vm, "min_free_space_gb", &options.min_free_space_gb);
   if (single_camera != 0 && single_camera != 1) return Fail("--single_camera must be 0 or 1", 2);

@@ -34,6 +34,8 @@ struct PipelineOptions {
   std::optional<int> max_image_size;  // -1 = keep the photos' size
   std::optional<int> num_depths;
   std::optional<int> num_views;
+  std::optional<int> refine_views;
+  std::optional<int> refine_wide;
   std::optional<int> min_num_pixels;  // fusion: views that must agree on a point
 
   // Network checkpoint; empty = network::DefaultWeightsPath().

@@ -15,6 +15,8 @@ struct QualityPreset {
   int max_image_size = 1600;  // image_undistorter's longest side
   int num_depths = 96;        // depth planes of the network
   int num_views = 0;          // source views per reference; 0 = the weights' group size minus one
+  int refine_views = 0;       // photometric refinement of the depth against this many neighbours; 0 = off
+  int refine_wide = 0;        // the refinement's wide search: depths swept where the local one fails; 0 = off
   fusion::FusionOptions fusion;
   fusion::PointFilterOptions filters;
 };

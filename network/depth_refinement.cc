@@ -1,0 +1,334 @@
+#include "network/depth_refinement.h"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <functional>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/depth_geometry.h"
+#include "core/error.h"
+#include "core/image.h"
+#include "core/thread_pool.h"
+
+namespace mvs2 {
+namespace network {
+
+void DepthRefinementOptions::Check() const {
+  MVS2_CHECK(window_radius >= 1 && window_radius <= 16,
+             "depth refinement: window radius must be in [1, 16] pixels, got " << window_radius);
+  MVS2_CHECK(window_step >= 1 && window_step <= window_radius,
+             "depth refinement: window step must be in [1, radius], got " << window_step);
+  MVS2_CHECK(num_hypotheses >= 3 && num_hypotheses % 2 == 1 && num_hypotheses <= 63,
+             "depth refinement: the number of depths tried must be odd, in [3, 63], got " << num_hypotheses);
+  MVS2_CHECK(std::isfinite(relative_step) && relative_step > 0.0 && relative_step * (num_hypotheses / 2) < 0.5,
+             "depth refinement: the relative step must be positive and the range under +-50%, got " << relative_step);
+  MVS2_CHECK(std::isfinite(min_ncc) && min_ncc > -1.0 && min_ncc < 1.0,
+             "depth refinement: min_ncc must be in (-1, 1), got " << min_ncc);
+  MVS2_CHECK(wide_hypotheses == 0 || (wide_hypotheses >= 3 && wide_hypotheses <= 512),
+             "depth refinement: the wide search's depths must be 0 (off) or in [3, 512], got " << wide_hypotheses);
+  MVS2_CHECK(std::isfinite(wide_min_ncc) && wide_min_ncc > -1.0 && wide_min_ncc < 1.0,
+             "depth refinement: wide_min_ncc must be in (-1, 1), got " << wide_min_ncc);
+  MVS2_CHECK(std::isfinite(min_window_std) && min_window_std >= 0.0,
+             "depth refinement: min_window_std must not be negative, got " << min_window_std);
+}
+
+std::vector<float> GreyFromRgb(const unsigned char* rgb, int width, int height) {
+  std::vector<float> grey(static_cast<size_t>(width) * height);
+  for (size_t i = 0; i < grey.size(); ++i) {
+    grey[i] = 0.299f * rgb[3 * i] + 0.587f * rgb[3 * i + 1] + 0.114f * rgb[3 * i + 2];
+  }
+  return grey;
+}
+
+namespace {
+
+struct SourceGeometry {
+  Eigen::Matrix3f M;  // K_s R_rs: reference-camera point to (unnormalized) source pixel
+  Eigen::Vector3f b;  // K_s t_rs
+  const float* grey = nullptr;
+  int width = 0, height = 0;
+};
+
+}  // namespace
+
+DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, const std::vector<RefinementView>& sources,
+                     const DepthRefinementOptions& options, DepthRefinementStats* stats) {
+  options.Check();
+  const auto start = std::chrono::steady_clock::now();
+  const int width = depth.width(), height = depth.height();
+  MVS2_CHECK(reference.camera.width() == width && reference.camera.height() == height &&
+                 reference.grey.size() == static_cast<size_t>(width) * height,
+             "depth refinement: the reference's camera and image must be the depth map's size " << width << "x"
+                                                                                                << height);
+  const bool wide = options.wide_hypotheses > 0;
+  MVS2_CHECK(!wide || (reference.depth_min > 0.0 && reference.depth_max > reference.depth_min),
+             "depth refinement: the wide search needs the reference's depth range, got [" << reference.depth_min
+                                                                                          << ", " << reference.depth_max
+                                                                                          << "]");
+  std::vector<SourceGeometry> geometry;
+  const Eigen::Matrix3d R_ref = reference.pose.R();
+  for (const RefinementView& source : sources) {
+    MVS2_CHECK(source.grey.size() == static_cast<size_t>(source.camera.width()) * source.camera.height() &&
+                   source.camera.width() >= 2 && source.camera.height() >= 2,
+               "depth refinement: a source's image is not its camera's size");
+    const Eigen::Matrix3d R_rs = source.pose.R() * R_ref.transpose();
+    const Eigen::Vector3d t_rs = source.pose.t - R_rs * reference.pose.t;
+    SourceGeometry g;
+    g.M = (source.camera.K() * R_rs).cast<float>();
+    g.b = (source.camera.K() * t_rs).cast<float>();
+    g.grey = source.grey.data();
+    g.width = source.camera.width();
+    g.height = source.camera.height();
+    geometry.push_back(g);
+  }
+
+  DepthMap out = depth;
+  if (geometry.empty()) return out;
+  const NormalMap normals = NormalsFromDepth(depth, reference.camera);
+  const float fx = static_cast<float>(reference.camera.fx()), fy = static_cast<float>(reference.camera.fy());
+  const float cx = static_cast<float>(reference.camera.cx()), cy = static_cast<float>(reference.camera.cy());
+  const int R = options.window_radius, S = options.window_step;
+  std::vector<Eigen::Vector2i> taps;
+  for (int dy = -R; dy <= R; dy += S)
+    for (int dx = -R; dx <= R; dx += S) taps.emplace_back(dx, dy);
+  const int num_taps = static_cast<int>(taps.size());
+  const int taps_per_row = 2 * R / S + 1;
+  const std::array<int, 4> corners = {0, taps_per_row - 1, num_taps - taps_per_row, num_taps - 1};
+  const int K = options.num_hypotheses, center = K / 2;
+  const int num_sources = static_cast<int>(geometry.size());
+  const float min_var = static_cast<float>(options.min_window_std * options.min_window_std);
+  std::vector<float> local_scales(K);
+  for (int k = 0; k < K; ++k) local_scales[k] = 1.0f + static_cast<float>((k - center) * options.relative_step);
+  // The wide search's depths, uniform in inverse depth over the reference's range.
+  std::vector<float> wide_depths(std::max(0, options.wide_hypotheses));
+  for (size_t k = 0; k < wide_depths.size(); ++k) {
+    const double a = wide_depths.size() == 1 ? 0.5 : static_cast<double>(k) / (wide_depths.size() - 1);
+    wide_depths[k] = static_cast<float>(1.0 / ((1.0 - a) / reference.depth_min + a / reference.depth_max));
+  }
+  const int max_k = std::max(K, options.wide_hypotheses);
+
+  std::vector<std::array<size_t, 6>> row_stats(height, std::array<size_t, 6>{});
+  // Pixels the wide search placed (their window was fronto-parallel), and the normals of the refined map that
+  // the second pass gives their windows.
+  Mask from_wide(width, height, 0);
+  NormalMap wide_normals;
+  // pass 0: every pixel with depth; pass 1: a local search again for those of the wide search, now with the
+  // normal of their refined neighbourhood.
+  auto process_row = [&](size_t row_index, int pass) {
+    const int row = static_cast<int>(row_index);
+    // pixels, refined, flat, low score, range edge, found by the wide search
+    std::array<size_t, 6>& counts = row_stats[row];
+    std::vector<float> ref_values(num_taps);
+    std::vector<Eigen::Vector3f> tap_points(num_taps);
+    std::vector<float> ax(num_taps), ay(num_taps), az(num_taps);
+    std::vector<float> sum(max_k), sum_sq(max_k), cross(max_k), us(max_k), vs(max_k), scales(max_k);
+    std::vector<char> inside(max_k);
+    std::vector<float> scores(static_cast<size_t>(num_sources) * max_k), aggregated(max_k), valid_scores;
+    float var = 0.0f;
+
+    // The window's points on the plane through the point at depth d of pixel (row, col) with normal n (camera
+    // frame, facing the camera); fronto-parallel where n is unknown or the plane is seen at a grazing angle.
+    auto place_window = [&](int col, float d, Eigen::Vector3f n) {
+      if (n.squaredNorm() < 0.5f) n = Eigen::Vector3f(0.0f, 0.0f, -1.0f);
+      const Eigen::Vector3f X((col - cx) / fx * d, (row - cy) / fy * d, d);
+      const float nX = n.dot(X);
+      bool planar = true;
+      for (int t = 0; t < num_taps && planar; ++t) {
+        const Eigen::Vector3f ray((col + taps[t].x() - cx) / fx, (row + taps[t].y() - cy) / fy, 1.0f);
+        const float denom = n.dot(ray);
+        const float z = std::abs(denom) > 1e-6f ? nX / denom : -1.0f;
+        if (!(z > 0.5f * d && z < 2.0f * d)) planar = false;
+        tap_points[t] = ray * z;
+      }
+      if (planar) return;
+      for (int t = 0; t < num_taps; ++t) {
+        tap_points[t] = Eigen::Vector3f((col + taps[t].x() - cx) / fx * d, (row + taps[t].y() - cy) / fy * d, d);
+      }
+    };
+
+    // aggregated[0, n) for the window at tap_points scaled by scales[0, n) (the plane moved along the rays):
+    // the mean of the better half of the sources that see the whole window; -2 where none does. Returns the
+    // best index, -1 when no source sees the window at any scale.
+    auto sweep = [&](int n) {
+      for (int s = 0; s < num_sources; ++s) {
+        const SourceGeometry& g = geometry[s];
+        for (int t = 0; t < num_taps; ++t) {
+          const Eigen::Vector3f a = g.M * tap_points[t];
+          ax[t] = a.x();
+          ay[t] = a.y();
+          az[t] = a.z();
+        }
+        const float bx = g.b.x(), by = g.b.y(), bz = g.b.z();
+        const float max_u = g.width - 1.0f, max_v = g.height - 1.0f;
+        // The window's image in the source is the plane's homography of it: inside the image where its four
+        // corners are, with positive depth there (then the depth is positive across it).
+        bool any_inside = false;
+        for (int k = 0; k < n; ++k) {
+          inside[k] = 1;
+          for (const int t : corners) {
+            const float z = scales[k] * az[t] + bz;
+            const float u = (scales[k] * ax[t] + bx) / z, v = (scales[k] * ay[t] + by) / z;
+            if (!(z > 0.0f && u >= 0.0f && v >= 0.0f && u <= max_u && v <= max_v)) inside[k] = 0;
+          }
+          any_inside = any_inside || inside[k];
+          sum[k] = sum_sq[k] = cross[k] = 0.0f;
+        }
+        // Tap by tap, every depth at once: independent sums, and projections the compiler can vectorize.
+        for (int t = 0; any_inside && t < num_taps; ++t) {
+          const float reference_value = ref_values[t];
+          for (int k = 0; k < n; ++k) {
+            const float inv_z = 1.0f / (scales[k] * az[t] + bz);
+            us[k] = std::max(0.0f, std::min(max_u, (scales[k] * ax[t] + bx) * inv_z));
+            vs[k] = std::max(0.0f, std::min(max_v, (scales[k] * ay[t] + by) * inv_z));
+          }
+          for (int k = 0; k < n; ++k) {
+            const int x0 = std::min(static_cast<int>(us[k]), g.width - 2);
+            const int y0 = std::min(static_cast<int>(vs[k]), g.height - 2);
+            const float wx = us[k] - x0, wy = vs[k] - y0;
+            const float* q = g.grey + static_cast<size_t>(y0) * g.width + x0;
+            const float top = q[0] + wx * (q[1] - q[0]);
+            const float bottom = q[g.width] + wx * (q[g.width + 1] - q[g.width]);
+            const float value = top + wy * (bottom - top);
+            sum[k] += value;
+            sum_sq[k] += value * value;
+            cross[k] += reference_value * value;  // ref_values are centred, so this is the covariance's sum
+          }
+        }
+        for (int k = 0; k < n; ++k) {
+          float score = std::nanf("");
+          if (inside[k]) {
+            const float src_var = sum_sq[k] - sum[k] * sum[k] / num_taps;
+            score = src_var > 1e-3f ? cross[k] / std::sqrt(var * src_var) : 0.0f;
+          }
+          scores[static_cast<size_t>(s) * n + k] = score;
+        }
+      }
+      int best = -1;
+      for (int k = 0; k < n; ++k) {
+        valid_scores.clear();
+        for (int s = 0; s < num_sources; ++s) {
+          const float v = scores[static_cast<size_t>(s) * n + k];
+          if (!std::isnan(v)) valid_scores.push_back(v);
+        }
+        if (valid_scores.empty()) {
+          aggregated[k] = -2.0f;
+          continue;
+        }
+        const size_t keep = (valid_scores.size() + 1) / 2;
+        std::partial_sort(valid_scores.begin(), valid_scores.begin() + keep, valid_scores.end(), std::greater<float>());
+        float total = 0.0f;
+        for (size_t i = 0; i < keep; ++i) total += valid_scores[i];
+        aggregated[k] = total / keep;
+        if (best < 0 || aggregated[k] > aggregated[best]) best = k;
+      }
+      return best;
+    };
+
+    // The local search around depth d with normal n: 0 and the refined depth, or why not (3 low score,
+    // 4 range edge).
+    auto local_search = [&](int col, float d, const Eigen::Vector3f& n, float* refined, float* score) {
+      place_window(col, d, n);
+      std::copy(local_scales.begin(), local_scales.end(), scales.begin());
+      const int best = sweep(K);
+      *score = best < 0 ? -2.0f : aggregated[best];
+      if (best < 0 || aggregated[best] < options.min_ncc) return 3;
+      if (best == 0 || best == K - 1 || aggregated[best - 1] < -1.5f || aggregated[best + 1] < -1.5f) return 4;
+      const float a = aggregated[best - 1], b = aggregated[best], c = aggregated[best + 1];
+      const float curvature = a - 2.0f * b + c;
+      float offset = curvature < 0.0f ? 0.5f * (a - c) / curvature : 0.0f;
+      offset = std::max(-0.5f, std::min(0.5f, offset));
+      *refined = d * (1.0f + static_cast<float>((best - center + offset) * options.relative_step));
+      return 0;
+    };
+
+    // The reference window at (row, col), centred; false where it is flat.
+    auto load_window = [&](int col) {
+      float mean = 0.0f;
+      for (int t = 0; t < num_taps; ++t) {
+        ref_values[t] = reference.grey[static_cast<size_t>(row + taps[t].y()) * width + col + taps[t].x()];
+        mean += ref_values[t];
+      }
+      mean /= num_taps;
+      var = 0.0f;
+      for (int t = 0; t < num_taps; ++t) {
+        ref_values[t] -= mean;
+        var += ref_values[t] * ref_values[t];
+      }
+      return var / num_taps >= min_var;
+    };
+
+    if (pass == 1) {
+      for (int col = 0; col < width; ++col) {
+        if (from_wide.at(row, col) == 0) continue;
+        float refined = 0.0f, score = 0.0f;
+        if (load_window(col) &&
+            local_search(col, out.at(row, col), wide_normals.normal(row, col), &refined, &score) == 0) {
+          out.at(row, col) = refined;
+        }
+      }
+      return;
+    }
+    for (int col = 0; col < width; ++col) {
+      const float d = depth.at(row, col);
+      if (!(d > 0.0f)) continue;
+      ++counts[0];
+      if (row - R < 0 || col - R < 0 || row + R >= height || col + R >= width) {
+        ++counts[3];
+        continue;
+      }
+      if (!load_window(col)) {
+        ++counts[2];
+        continue;
+      }
+      float refined = d, score = 0.0f;
+      const int status = local_search(col, d, normals.normal(row, col), &refined, &score);
+      if (status == 0) {
+        out.at(row, col) = refined;
+        ++counts[1];
+        continue;
+      }
+      if (wide) {
+        // The photos do not confirm the network near its depth: sweep the whole range with a fronto-parallel
+        // window, then search locally around the best depth; kept only when that confirms it as well.
+        const Eigen::Vector3f fronto(0.0f, 0.0f, -1.0f);
+        place_window(col, d, fronto);
+        for (size_t k = 0; k < wide_depths.size(); ++k) scales[k] = wide_depths[k] / d;
+        const int best = sweep(static_cast<int>(wide_depths.size()));
+        if (best >= 0 && aggregated[best] >= options.wide_min_ncc &&
+            local_search(col, wide_depths[best], fronto, &refined, &score) == 0 && score >= options.wide_min_ncc) {
+          out.at(row, col) = refined;
+          from_wide.at(row, col) = 1;
+          ++counts[5];
+          continue;
+        }
+      }
+      ++counts[status];
+    }
+  };
+  ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, 0); });
+  if (wide) {
+    // The second pass reads only the normals, computed before it starts, and writes only its own pixels.
+    wide_normals = NormalsFromDepth(out, reference.camera);
+    ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, 1); });
+  }
+  if (stats != nullptr) {
+    *stats = DepthRefinementStats();
+    for (const auto& c : row_stats) {
+      stats->pixels += c[0];
+      stats->refined += c[1];
+      stats->flat += c[2];
+      stats->low_score += c[3];
+      stats->range_edge += c[4];
+      stats->wide += c[5];
+    }
+    stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  }
+  return out;
+}
+
+}  // namespace network
+}  // namespace mvs2

@@ -1,0 +1,76 @@
+// Photometric refinement of the network's depth at the image's full resolution (torch-free).
+//
+// The network regresses depth on a 1/4-scale cost volume and upsamples it: right to a few per cent almost
+// everywhere, but blurred below that scale (docs/BENCHMARKS.md, "Depth: photometric refinement"). This pass is
+// the narrow, fine plane sweep of cascade networks done classically, as patch-match stereo scores a plane: for
+// every pixel with depth it tries `num_hypotheses` depths d * (1 + k * relative_step) around the network's d, each
+// as a small plane with the normal of the network's depth there, warps a sparse window of the reference into
+// each source by that plane's homography, scores it by normalized cross-correlation (NCC), and moves to the best
+// depth with a parabola through its neighbours' scores. A pixel keeps the network's depth where the photos
+// cannot decide: a flat window (no texture), a best score below `min_ncc`, or a best at either end of the tried
+// range (the truth is further away than the pass looks, or nowhere).
+#pragma once
+
+#include <cstddef>
+#include <vector>
+
+#include "core/camera.h"
+#include "core/map.h"
+#include "core/pose.h"
+
+namespace mvs2 {
+namespace network {
+
+struct DepthRefinementOptions {
+  // Window of (2 * radius / step + 1)^2 taps, `step` pixels apart: 9 x 9 pixels sampled 5 x 5 by default.
+  int window_radius = 4;
+  int window_step = 2;
+  // Depths tried per pixel, centred on the network's (odd), and their spacing relative to it.
+  int num_hypotheses = 7;
+  double relative_step = 0.004;
+  // The aggregated NCC a best depth needs; below it the network's depth stays.
+  double min_ncc = 0.3;
+  // Windows whose grey standard deviation is below this (8-bit levels) are flat: the network's depth stays.
+  double min_window_std = 2.0;
+  // Where the local search fails (a best score below min_ncc or at an end of the range): sweep this many
+  // fronto-parallel depths, uniform in inverse depth over the reference's range, then search locally around
+  // the best; the pixel takes that depth when both scores reach wide_min_ncc. 0 = no wide search.
+  int wide_hypotheses = 0;
+  double wide_min_ncc = 0.6;
+  // LibTorch-free worker threads (-1 = all cores).
+  int num_threads = -1;
+
+  void Check() const;
+};
+
+// A view as the refinement sees it: its camera (pinhole, at the size of `grey`), pose and grey image (row-major,
+// 8-bit levels as floats).
+struct RefinementView {
+  Camera camera;
+  Pose pose;
+  std::vector<float> grey;
+  // The view's depth range (the wide search's); unused without it.
+  double depth_min = 0.0, depth_max = 0.0;
+};
+
+struct DepthRefinementStats {
+  size_t pixels = 0;       // pixels with depth
+  size_t refined = 0;      // moved to the photometric optimum
+  size_t flat = 0;         // kept: flat window
+  size_t low_score = 0;    // kept: best score below min_ncc, or no source sees the window
+  size_t range_edge = 0;   // kept: best at an end of the tried range
+  size_t wide = 0;         // moved to the optimum of the wide search
+  double seconds = 0.0;
+};
+
+// Grey levels of an interleaved RGB image (ITU-R 601 weights), row-major.
+std::vector<float> GreyFromRgb(const unsigned char* rgb, int width, int height);
+
+// The refined depth of `reference` (same size as reference.grey) against `sources`; the sources' scores are
+// aggregated as the mean of the better half (rounded up) of those that see the whole window, so one occluded
+// source does not decide. Pixels without depth stay without.
+DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, const std::vector<RefinementView>& sources,
+                     const DepthRefinementOptions& options, DepthRefinementStats* stats = nullptr);
+
+}  // namespace network
+}  // namespace mvs2

@@ -1,0 +1,162 @@
+#include "network/depth_refinement.h"
+
+#include <cmath>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+#include "network/testing_scene.h"
+
+namespace mvs2 {
+namespace network {
+namespace {
+
+// The test renderer samples pixel (row, col) at the image point (col + 0.5, row + 0.5); the refinement uses the
+// dense maps' convention (col, row). The same camera with its principal point moved by half a pixel describes the
+// rendered images in that convention.
+Camera MapConventionCamera(const Camera& camera) {
+  Eigen::Matrix3d K = camera.K();
+  K(0, 2) -= 0.5;
+  K(1, 2) -= 0.5;
+  return Camera::FromK(camera.width(), camera.height(), K);
+}
+
+struct Rendered {
+  std::vector<RefinementView> views;  // [0] the reference
+  DepthMap truth;                     // the reference's exact depth
+};
+
+// The middle camera of a row is the reference (views[0]), so that the sources lie on both sides.
+Rendered RenderSlantedPlane(int num_views) {
+  const test::SyntheticScene scene = test::SlantedPlaneScene();
+  const auto cameras = test::CameraRow(num_views, 96, 72, 0.7);
+  Rendered out;
+  const int reference = num_views / 2;
+  for (int k = 0; k < num_views; ++k) {
+    const int index = k == 0 ? reference : (k == reference ? 0 : k);
+    const test::SyntheticView view = test::RenderView(scene, cameras[index].first, cameras[index].second,
+                                                      "v" + std::to_string(index), 3.0, 8.0);
+    RefinementView r;
+    r.camera = MapConventionCamera(view.view.camera);
+    r.pose = view.view.pose;
+    r.grey = GreyFromRgb(view.rgb.data().data(), view.rgb.width(), view.rgb.height());
+    r.depth_min = 3.0;
+    r.depth_max = 8.0;
+    if (k == 0) out.truth = view.depth;
+    out.views.push_back(std::move(r));
+  }
+  return out;
+}
+
+// Fraction of the pixels with a true depth and a full window whose depth is within `tolerance` (relative).
+double FractionWithin(const DepthMap& depth, const DepthMap& truth, double tolerance, int margin) {
+  size_t total = 0, good = 0;
+  for (int row = margin; row < truth.height() - margin; ++row) {
+    for (int col = margin; col < truth.width() - margin; ++col) {
+      const float t = truth.at(row, col);
+      if (!(t > 0.0f)) continue;
+      ++total;
+      if (std::abs(depth.at(row, col) - t) <= tolerance * t) ++good;
+    }
+  }
+  return total == 0 ? 0.0 : static_cast<double>(good) / total;
+}
+
+DepthMap Scaled(const DepthMap& depth, float factor) {
+  DepthMap out = depth;
+  for (float& d : out.data()) d *= factor;
+  return out;
+}
+
+TEST(DepthRefinement, MovesADepthOffByAFewTenthsOfAPerCentOntoTheTexturedPlane) {
+  const Rendered r = RenderSlantedPlane(3);
+  const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
+  DepthRefinementOptions options;
+  options.num_threads = 2;
+  for (const float error : {1.008f, 0.993f}) {
+    const DepthMap start = Scaled(r.truth, error);
+    ASSERT_LT(FractionWithin(start, r.truth, 0.004, 5), 0.01);
+    DepthRefinementStats stats;
+    const DepthMap refined = RefineDepth(r.views[0], start, sources, options, &stats);
+    // From none within 0.4% to most within 0.2% (0.03 pixels of disparity at these baselines).
+    EXPECT_GT(FractionWithin(refined, r.truth, 0.002, 5), 0.75) << "start error " << error;
+    EXPECT_GT(FractionWithin(refined, r.truth, 0.004, 5), 0.85) << "start error " << error;
+    // Every pixel with a full window (4 pixels from the border) but a few.
+    EXPECT_GT(stats.refined, (96 - 8) * (72 - 8) * 9 / 10);
+    EXPECT_EQ(stats.wide, 0u);
+  }
+}
+
+TEST(DepthRefinement, KeepsTheDepthWhereThePhotosCannotDecide) {
+  Rendered r = RenderSlantedPlane(3);
+  const DepthMap start = Scaled(r.truth, 1.008f);
+  DepthRefinementOptions options;
+  options.num_threads = 1;
+  // Flat photos: every window is flat, nothing moves.
+  for (RefinementView& view : r.views) std::fill(view.grey.begin(), view.grey.end(), 128.0f);
+  const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
+  DepthRefinementStats stats;
+  const DepthMap refined = RefineDepth(r.views[0], start, sources, options, &stats);
+  EXPECT_EQ(refined.data(), start.data());
+  EXPECT_EQ(stats.refined, 0u);
+  EXPECT_GT(stats.flat, stats.pixels * 8 / 10);
+  // No sources: nothing to score against.
+  EXPECT_EQ(RefineDepth(r.views[0], start, {}, options).data(), start.data());
+}
+
+TEST(DepthRefinement, TheWideSearchFindsADepthFarFromTheStartAndTheLocalOneDoesNot) {
+  const Rendered r = RenderSlantedPlane(3);
+  const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
+  const DepthMap start = Scaled(r.truth, 1.25f);  // 25% behind the plane: outside the local range
+  DepthRefinementOptions options;
+  options.num_threads = 2;
+  DepthRefinementStats local_stats;
+  const DepthMap local = RefineDepth(r.views[0], start, sources, options, &local_stats);
+  EXPECT_LT(FractionWithin(local, r.truth, 0.01, 5), 0.05);
+  EXPECT_EQ(local_stats.wide, 0u);
+
+  options.wide_hypotheses = 96;
+  DepthRefinementStats stats;
+  const DepthMap wide = RefineDepth(r.views[0], start, sources, options, &stats);
+  // Found again, within a per cent or two: the sweep's window is fronto-parallel on a plane slanted by 22 degrees.
+  EXPECT_GT(FractionWithin(wide, r.truth, 0.02, 5), 0.9);
+  EXPECT_GT(FractionWithin(wide, r.truth, 0.01, 5), 0.7);
+  EXPECT_GT(stats.wide, stats.pixels / 2);
+}
+
+TEST(DepthRefinement, PixelsWithoutDepthStayWithout) {
+  const Rendered r = RenderSlantedPlane(2);
+  DepthMap start = Scaled(r.truth, 1.005f);
+  for (int col = 0; col < start.width(); ++col) start.at(30, col) = 0.0f;
+  DepthRefinementOptions options;
+  options.wide_hypotheses = 32;
+  const DepthMap refined = RefineDepth(r.views[0], start, {r.views[1]}, options);
+  for (int col = 0; col < start.width(); ++col) EXPECT_EQ(refined.at(30, col), 0.0f);
+}
+
+TEST(DepthRefinement, RejectsOptionsOutsideTheirRanges) {
+  const auto check = [](void (*change)(DepthRefinementOptions*)) {
+    DepthRefinementOptions options;
+    change(&options);
+    EXPECT_THROW(options.Check(), Error);
+  };
+  check([](DepthRefinementOptions* o) { o->num_hypotheses = 6; });
+  check([](DepthRefinementOptions* o) { o->window_step = 0; });
+  check([](DepthRefinementOptions* o) { o->window_radius = 0; });
+  check([](DepthRefinementOptions* o) { o->relative_step = 0.2; });
+  check([](DepthRefinementOptions* o) { o->min_ncc = 1.0; });
+  check([](DepthRefinementOptions* o) { o->wide_hypotheses = 2; });
+  check([](DepthRefinementOptions* o) { o->min_window_std = NAN; });
+  DepthRefinementOptions ok;
+  EXPECT_NO_THROW(ok.Check());
+  // The wide search needs the reference's depth range.
+  Rendered r = RenderSlantedPlane(2);
+  r.views[0].depth_min = 0.0;
+  ok.wide_hypotheses = 16;
+  EXPECT_THROW(RefineDepth(r.views[0], r.truth, {r.views[1]}, ok), Error);
+}
+
+}  // namespace
+}  // namespace network
+}  // namespace mvs2
