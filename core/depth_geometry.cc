@@ -25,7 +25,8 @@ bool UsableNeighbour(const DepthMap& depth, int row, int col, int dr, int dc, do
 
 }  // namespace
 
-NormalMap NormalsFromDepth(const DepthMap& depth, const Camera& camera_in, double max_relative_jump) {
+NormalMap NormalsFromDepth(const DepthMap& depth, const Camera& camera_in, double max_relative_jump, int stride) {
+  MVS2_CHECK(stride >= 1, "normals from depth: the stride must be at least 1 pixel, got " << stride);
   const Camera camera = CameraForMap(camera_in, depth.width(), depth.height());
   NormalMap normals(depth.width(), depth.height());
   for (int row = 0; row < depth.height(); ++row) {
@@ -42,7 +43,7 @@ NormalMap NormalsFromDepth(const DepthMap& depth, const Camera& camera_in, doubl
         return true;
       };
       Eigen::Vector3d tx, ty;
-      if (!tangent(0, 1, &tx) || !tangent(1, 0, &ty)) continue;
+      if (!tangent(0, stride, &tx) || !tangent(stride, 0, &ty)) continue;
       Eigen::Vector3d n = tx.cross(ty);
       const double norm = n.norm();
       if (!(norm > 0)) continue;

@@ -39,6 +39,9 @@ Eigen::Vector3d BackProjectPixel(const Camera& camera, const DepthMap& depth, in
 // invalid pixels), in the camera frame and facing the camera; zero where a pixel or both neighbours along an
 // axis are invalid, or where the neighbours jump by more than `max_relative_jump` of the depth (a depth
 // discontinuity, where no surface normal exists). `camera` is resized to the map when sizes differ.
-NormalMap NormalsFromDepth(const DepthMap& depth, const Camera& camera, double max_relative_jump = 0.05);
+// `stride`: the neighbours are that many pixels away (> 1 averages out per-pixel depth noise, e.g. of a
+// photometric refinement that moves each pixel on its own).
+NormalMap NormalsFromDepth(const DepthMap& depth, const Camera& camera, double max_relative_jump = 0.05,
+                           int stride = 1);
 
 }  // namespace mvs2

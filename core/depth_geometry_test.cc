@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "core/error.h"
+
 namespace mvs2 {
 namespace {
 
@@ -25,6 +27,26 @@ TEST(NormalsFromDepth, TiltedPlaneGivesItsNormalFacingTheCamera) {
       // The plane's normal that faces the camera (at the origin) is -n.
       EXPECT_LT((normals.normal(r, c).cast<double>() + n).norm(), 1e-4) << r << "," << c;
     }
+}
+
+TEST(NormalsFromDepth, AWiderStrideAveragesOutPixelNoise) {
+  const Camera cam = Camera::Pinhole(40, 30, 35, 35, 20, 15);
+  const Eigen::Vector3d n = Eigen::Vector3d(0.3, -0.2, 1.0).normalized();
+  DepthMap depth = PlaneDepth(cam, n, 2.0);
+  // +-0.3% of alternating noise, as a per-pixel refinement leaves it.
+  for (int r = 0; r < 30; ++r)
+    for (int c = 0; c < 40; ++c) depth.at(r, c) *= 1.0f + 0.003f * (((r * 7 + c * 13) % 5) - 2) / 2.0f;
+  auto mean_error = [&](int stride) {
+    const NormalMap normals = NormalsFromDepth(depth, cam, 0.05, stride);
+    double sum = 0.0;
+    int count = 0;
+    for (int r = 4; r < 26; ++r)
+      for (int c = 4; c < 36; ++c, ++count) sum += (normals.normal(r, c).cast<double>() + n).norm();
+    return sum / count;
+  };
+  EXPECT_LT(mean_error(3), 0.6 * mean_error(1));
+  EXPECT_LT(mean_error(3), 0.04);
+  EXPECT_THROW(NormalsFromDepth(depth, cam, 0.05, 0), Error);
 }
 
 TEST(NormalsFromDepth, InvalidPixelsAndDiscontinuitiesGetNoNormal) {

@@ -46,6 +46,11 @@ std::vector<float> GreyFromRgb(const unsigned char* rgb, int width, int height) 
 
 namespace {
 
+// Normals of the refined depth are taken over +-3 pixels: the refinement moves every pixel on its own, and its
+// pixel-scale noise would tilt normals over +-1 (on the synthetic scenes 68% of them within 10 degrees of the
+// truth over +-3, 53% over +-1).
+constexpr int kWideNormalStride = 3;
+
 struct SourceGeometry {
   Eigen::Matrix3f M;  // K_s R_rs: reference-camera point to (unnormalized) source pixel
   Eigen::Vector3f b;  // K_s t_rs
@@ -56,7 +61,7 @@ struct SourceGeometry {
 }  // namespace
 
 DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, const std::vector<RefinementView>& sources,
-                     const DepthRefinementOptions& options, DepthRefinementStats* stats) {
+                     const DepthRefinementOptions& options, DepthRefinementStats* stats, NormalMap* normals_out) {
   options.Check();
   const auto start = std::chrono::steady_clock::now();
   const int width = depth.width(), height = depth.height();
@@ -87,17 +92,31 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
   }
 
   DepthMap out = depth;
-  if (geometry.empty()) return out;
   const NormalMap normals = NormalsFromDepth(depth, reference.camera);
+  if (normals_out != nullptr) *normals_out = normals;
+  if (geometry.empty()) return out;
   const float fx = static_cast<float>(reference.camera.fx()), fy = static_cast<float>(reference.camera.fy());
   const float cx = static_cast<float>(reference.camera.cx()), cy = static_cast<float>(reference.camera.cy());
   const int R = options.window_radius, S = options.window_step;
-  std::vector<Eigen::Vector2i> taps;
-  for (int dy = -R; dy <= R; dy += S)
-    for (int dx = -R; dx <= R; dx += S) taps.emplace_back(dx, dy);
-  const int num_taps = static_cast<int>(taps.size());
-  const int taps_per_row = 2 * R / S + 1;
-  const std::array<int, 4> corners = {0, taps_per_row - 1, num_taps - taps_per_row, num_taps - 1};
+  // The window's taps, and the four that span it. The wide search scores a sparser window (every other tap):
+  // it only has to find the neighbourhood of the depth, which the local search then scores in full.
+  struct Window {
+    std::vector<Eigen::Vector2i> taps;
+    std::array<int, 4> corners;
+    int size = 0;
+  };
+  auto make_window = [](int radius, int step) {
+    Window w;
+    for (int dy = -radius; dy <= radius; dy += step)
+      for (int dx = -radius; dx <= radius; dx += step) w.taps.emplace_back(dx, dy);
+    w.size = static_cast<int>(w.taps.size());
+    const int per_row = 2 * radius / step + 1;
+    w.corners = {0, per_row - 1, w.size - per_row, w.size - 1};
+    return w;
+  };
+  const Window fine = make_window(R, S);
+  const Window coarse = make_window(R, std::min(2 * S, R));
+  const int num_taps = fine.size;
   const int K = options.num_hypotheses, center = K / 2;
   const int num_sources = static_cast<int>(geometry.size());
   const float min_var = static_cast<float>(options.min_window_std * options.min_window_std);
@@ -129,6 +148,8 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     std::vector<char> inside(max_k);
     std::vector<float> scores(static_cast<size_t>(num_sources) * max_k), aggregated(max_k), valid_scores;
     float var = 0.0f;
+    const Window* w = &fine;
+    bool strict = false;
 
     // The window's points on the plane through the point at depth d of pixel (row, col) with normal n (camera
     // frame, facing the camera); fronto-parallel where n is unknown or the plane is seen at a grazing angle.
@@ -137,16 +158,16 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       const Eigen::Vector3f X((col - cx) / fx * d, (row - cy) / fy * d, d);
       const float nX = n.dot(X);
       bool planar = true;
-      for (int t = 0; t < num_taps && planar; ++t) {
-        const Eigen::Vector3f ray((col + taps[t].x() - cx) / fx, (row + taps[t].y() - cy) / fy, 1.0f);
+      for (int t = 0; t < w->size && planar; ++t) {
+        const Eigen::Vector3f ray((col + w->taps[t].x() - cx) / fx, (row + w->taps[t].y() - cy) / fy, 1.0f);
         const float denom = n.dot(ray);
         const float z = std::abs(denom) > 1e-6f ? nX / denom : -1.0f;
         if (!(z > 0.5f * d && z < 2.0f * d)) planar = false;
         tap_points[t] = ray * z;
       }
       if (planar) return;
-      for (int t = 0; t < num_taps; ++t) {
-        tap_points[t] = Eigen::Vector3f((col + taps[t].x() - cx) / fx * d, (row + taps[t].y() - cy) / fy * d, d);
+      for (int t = 0; t < w->size; ++t) {
+        tap_points[t] = Eigen::Vector3f((col + w->taps[t].x() - cx) / fx * d, (row + w->taps[t].y() - cy) / fy * d, d);
       }
     };
 
@@ -156,7 +177,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     auto sweep = [&](int n) {
       for (int s = 0; s < num_sources; ++s) {
         const SourceGeometry& g = geometry[s];
-        for (int t = 0; t < num_taps; ++t) {
+        for (int t = 0; t < w->size; ++t) {
           const Eigen::Vector3f a = g.M * tap_points[t];
           ax[t] = a.x();
           ay[t] = a.y();
@@ -169,7 +190,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         bool any_inside = false;
         for (int k = 0; k < n; ++k) {
           inside[k] = 1;
-          for (const int t : corners) {
+          for (const int t : w->corners) {
             const float z = scales[k] * az[t] + bz;
             const float u = (scales[k] * ax[t] + bx) / z, v = (scales[k] * ay[t] + by) / z;
             if (!(z > 0.0f && u >= 0.0f && v >= 0.0f && u <= max_u && v <= max_v)) inside[k] = 0;
@@ -178,7 +199,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
           sum[k] = sum_sq[k] = cross[k] = 0.0f;
         }
         // Tap by tap, every depth at once: independent sums, and projections the compiler can vectorize.
-        for (int t = 0; any_inside && t < num_taps; ++t) {
+        for (int t = 0; any_inside && t < w->size; ++t) {
           const float reference_value = ref_values[t];
           for (int k = 0; k < n; ++k) {
             const float inv_z = 1.0f / (scales[k] * az[t] + bz);
@@ -201,7 +222,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         for (int k = 0; k < n; ++k) {
           float score = std::nanf("");
           if (inside[k]) {
-            const float src_var = sum_sq[k] - sum[k] * sum[k] / num_taps;
+            const float src_var = sum_sq[k] - sum[k] * sum[k] / w->size;
             score = src_var > 1e-3f ? cross[k] / std::sqrt(var * src_var) : 0.0f;
           }
           scores[static_cast<size_t>(s) * n + k] = score;
@@ -214,11 +235,14 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
           const float v = scores[static_cast<size_t>(s) * n + k];
           if (!std::isnan(v)) valid_scores.push_back(v);
         }
-        if (valid_scores.empty()) {
+        // The wide search (strict) needs two sources to agree: one source alone finds a match somewhere along a
+        // long enough range.
+        const size_t needed = strict ? std::min<size_t>(2, num_sources) : 1;
+        if (valid_scores.size() < needed) {
           aggregated[k] = -2.0f;
           continue;
         }
-        const size_t keep = (valid_scores.size() + 1) / 2;
+        const size_t keep = std::max(needed, (valid_scores.size() + 1) / 2);
         std::partial_sort(valid_scores.begin(), valid_scores.begin() + keep, valid_scores.end(), std::greater<float>());
         float total = 0.0f;
         for (size_t i = 0; i < keep; ++i) total += valid_scores[i];
@@ -248,22 +272,23 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     // The reference window at (row, col), centred; false where it is flat.
     auto load_window = [&](int col) {
       float mean = 0.0f;
-      for (int t = 0; t < num_taps; ++t) {
-        ref_values[t] = reference.grey[static_cast<size_t>(row + taps[t].y()) * width + col + taps[t].x()];
+      for (int t = 0; t < w->size; ++t) {
+        ref_values[t] = reference.grey[static_cast<size_t>(row + w->taps[t].y()) * width + col + w->taps[t].x()];
         mean += ref_values[t];
       }
-      mean /= num_taps;
+      mean /= w->size;
       var = 0.0f;
-      for (int t = 0; t < num_taps; ++t) {
+      for (int t = 0; t < w->size; ++t) {
         ref_values[t] -= mean;
         var += ref_values[t] * ref_values[t];
       }
-      return var / num_taps >= min_var;
+      return var / w->size >= min_var;
     };
 
     if (pass == 1) {
       for (int col = 0; col < width; ++col) {
         if (from_wide.at(row, col) == 0) continue;
+        strict = true;
         float refined = 0.0f, score = 0.0f;
         if (load_window(col) &&
             local_search(col, out.at(row, col), wide_normals.normal(row, col), &refined, &score) == 0) {
@@ -295,16 +320,23 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         // The photos do not confirm the network near its depth: sweep the whole range with a fronto-parallel
         // window, then search locally around the best depth; kept only when that confirms it as well.
         const Eigen::Vector3f fronto(0.0f, 0.0f, -1.0f);
+        w = &coarse;
+        strict = true;
+        const bool textured = load_window(col);
         place_window(col, d, fronto);
         for (size_t k = 0; k < wide_depths.size(); ++k) scales[k] = wide_depths[k] / d;
-        const int best = sweep(static_cast<int>(wide_depths.size()));
+        const int best = textured ? sweep(static_cast<int>(wide_depths.size())) : -1;
+        w = &fine;
+        load_window(col);
         if (best >= 0 && aggregated[best] >= options.wide_min_ncc &&
             local_search(col, wide_depths[best], fronto, &refined, &score) == 0 && score >= options.wide_min_ncc) {
+          strict = false;
           out.at(row, col) = refined;
           from_wide.at(row, col) = 1;
           ++counts[5];
           continue;
         }
+        strict = false;
       }
       ++counts[status];
     }
@@ -312,8 +344,16 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
   ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, 0); });
   if (wide) {
     // The second pass reads only the normals, computed before it starts, and writes only its own pixels.
-    wide_normals = NormalsFromDepth(out, reference.camera);
+    wide_normals = NormalsFromDepth(out, reference.camera, 0.05, kWideNormalStride);
     ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, 1); });
+    if (normals_out != nullptr) {
+      // The network's normals are wrong where its depth was: those pixels take the normals of their refined
+      // neighbourhood.
+      const NormalMap refined_normals = NormalsFromDepth(out, reference.camera, 0.05, kWideNormalStride);
+      for (int row = 0; row < height; ++row)
+        for (int col = 0; col < width; ++col)
+          if (from_wide.at(row, col) != 0) normals_out->set_normal(row, col, refined_normals.normal(row, col));
+    }
   }
   if (stats != nullptr) {
     *stats = DepthRefinementStats();

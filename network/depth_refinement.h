@@ -69,8 +69,13 @@ std::vector<float> GreyFromRgb(const unsigned char* rgb, int width, int height);
 // The refined depth of `reference` (same size as reference.grey) against `sources`; the sources' scores are
 // aggregated as the mean of the better half (rounded up) of those that see the whole window, so one occluded
 // source does not decide. Pixels without depth stay without.
+// `normals_out`, when given, receives the normals the refined map should carry: those of the network's depth
+// (smooth, and the refinement moves depths by a fraction of a per cent; normals of the refined depth itself carry
+// its pixel-scale noise, which cost up to half of the fused points on low-texture objects), except where the wide
+// search moved a pixel, whose normal comes from its refined neighbourhood.
 DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, const std::vector<RefinementView>& sources,
-                     const DepthRefinementOptions& options, DepthRefinementStats* stats = nullptr);
+                     const DepthRefinementOptions& options, DepthRefinementStats* stats = nullptr,
+                     NormalMap* normals_out = nullptr);
 
 }  // namespace network
 }  // namespace mvs2

@@ -351,7 +351,7 @@ class GreyCache {
 // The network's depth of reference v refined photometrically against its first refine_views neighbours.
 DepthMap RefineAgainstNeighbours(const ViewSet& views, int v, const DepthMap& depth,
                                  const PatchMatchStereoOptions& options, GreyCache* cache,
-                                 network::DepthRefinementStats* stats) {
+                                 network::DepthRefinementStats* stats, NormalMap* normals) {
   network::RefinementView reference{views[v].camera, views[v].pose, cache->Get(views, v), views[v].depth_min,
                                     views[v].depth_max};
   std::vector<network::RefinementView> sources;
@@ -363,7 +363,23 @@ DepthMap RefineAgainstNeighbours(const ViewSet& views, int v, const DepthMap& de
   network::DepthRefinementOptions refine;
   refine.num_threads = options.num_threads;
   refine.wide_hypotheses = options.refine_wide;
-  return network::RefineDepth(reference, depth, sources, refine, stats);
+  return network::RefineDepth(reference, depth, sources, refine, stats, normals);
+}
+
+// The normals of a geometric map: those of the photometric map (already written) where the filter kept the
+// pixel, when the refinement made them (they are not the normals of the refined depth: RefineDepth); else the
+// normals of the filtered depth, as before the refinement existed.
+NormalMap GeometricNormals(const std::string& ws, const View& view, const DepthMap& depth, bool refined) {
+  if (!refined) return NormalsFromDepth(depth, view.camera);
+  const std::string path = colmap::MapPath(ws, view.name, colmap::MapKind::kNormal, "photometric");
+  NormalMap normals = colmap::ReadNormalMap(path);
+  MVS2_CHECK(normals.width() == depth.width() && normals.height() == depth.height(),
+             path << ": map is " << normals.width() << "x" << normals.height() << ", but the depth map is "
+                  << depth.width() << "x" << depth.height() << " (rerun with --overwrite)");
+  for (int row = 0; row < depth.height(); ++row)
+    for (int col = 0; col < depth.width(); ++col)
+      if (!(depth.at(row, col) > 0.0f)) normals.set_normal(row, col, Eigen::Vector3f::Zero());
+  return normals;
 }
 
 double PeakRssGb() {
@@ -626,17 +642,18 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
             result.confidence.data()[p] = 0.0f;
           }
         }
+        NormalMap normals;
         if (options.refine_views > 0) {
           network::DepthRefinementStats refined;
-          result.depth = RefineAgainstNeighbours(views, v, result.depth, options, &grey_cache, &refined);
+          result.depth = RefineAgainstNeighbours(views, v, result.depth, options, &grey_cache, &refined, &normals);
           refinement.pixels += refined.pixels;
           refinement.refined += refined.refined;
           refinement.wide += refined.wide;
           refinement.seconds += refined.seconds;
         }
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "photometric"), result.depth);
-        WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kNormal, "photometric"),
-                               NormalsFromDepth(result.depth, views[v].camera));
+        if (normals.empty()) normals = NormalsFromDepth(result.depth, views[v].camera);
+        WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kNormal, "photometric"), normals);
         // Written last: its presence marks the first pass of this image as complete.
         WriteMap(ConfidencePath(ws, name), result.confidence);
         records[v].raw = raw_keys[v];
@@ -684,7 +701,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
         }
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "geometric"), result.depth);
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kNormal, "geometric"),
-                               NormalsFromDepth(result.depth, views[v].camera));
+                               GeometricNormals(ws, views[v], result.depth, options.refine_views > 0));
         WriteMap(OcclusionPath(ws, name), result.occlusion);
         records[v].raw = raw_keys[v];
         records[v].geometric = geometric_keys[v];
