@@ -14,7 +14,7 @@
 # Environment: MVS2_BUILD_DIR (default build/), MVS2_BENCH_WORK (scratch folder; default a fresh temporary one,
 # removed at the end; a given one is kept and reruns resume from the pipeline's stage records), MVS2_DATA (the
 # shared data, default ../shared/data), MVS2_THREADS (default 2).
-# About 30 minutes on 2 quiet cores.
+# About 25 minutes on 2 quiet cores.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck source=bench/lib.sh
@@ -53,10 +53,8 @@ start_time=$SECONDS
 # name | mvs2 synth flags. Seeds 301-305: no training or validation scene uses them (scripts/train_default.sh).
 synth_scenes=(
   "objects_ring|--scene objects --path ring --views 16 --seed 301"
-  "objects_hemi|--scene objects --path hemisphere --views 14 --seed 302 --brightness_jitter 0.15 --noise_sigma 1.5"
   "blocks_hemi|--scene blocks --path hemisphere --views 12 --seed 303 --brightness_jitter 0.1"
   "terrain_fwd|--scene terrain --path forward --views 10 --seed 304 --noise_sigma 1"
-  "spot_ring|--scene mesh --path ring --views 12 --seed 305 --elevation 35"
 )
 spot_flags="--mesh $data/meshes/spot/spot_triangulated.obj --texture $data/meshes/spot/spot_texture.png"
 

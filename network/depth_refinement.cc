@@ -46,11 +46,6 @@ std::vector<float> GreyFromRgb(const unsigned char* rgb, int width, int height) 
 
 namespace {
 
-// Normals of the refined depth are taken over +-3 pixels: the refinement moves every pixel on its own, and its
-// pixel-scale noise would tilt normals over +-1 (on the synthetic scenes 68% of them within 10 degrees of the
-// truth over +-3, 53% over +-1).
-constexpr int kWideNormalStride = 3;
-
 struct SourceGeometry {
   Eigen::Matrix3f M;  // K_s R_rs: reference-camera point to (unnormalized) source pixel
   Eigen::Vector3f b;  // K_s t_rs
@@ -61,7 +56,7 @@ struct SourceGeometry {
 }  // namespace
 
 DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, const std::vector<RefinementView>& sources,
-                     const DepthRefinementOptions& options, DepthRefinementStats* stats, NormalMap* normals_out) {
+                     const DepthRefinementOptions& options, DepthRefinementStats* stats) {
   options.Check();
   const auto start = std::chrono::steady_clock::now();
   const int width = depth.width(), height = depth.height();
@@ -92,9 +87,8 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
   }
 
   DepthMap out = depth;
-  const NormalMap normals = NormalsFromDepth(depth, reference.camera);
-  if (normals_out != nullptr) *normals_out = normals;
   if (geometry.empty()) return out;
+  const NormalMap normals = NormalsFromDepth(depth, reference.camera);
   const float fx = static_cast<float>(reference.camera.fx()), fy = static_cast<float>(reference.camera.fy());
   const float cx = static_cast<float>(reference.camera.cx()), cy = static_cast<float>(reference.camera.cy());
   const int R = options.window_radius, S = options.window_step;
@@ -344,16 +338,8 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
   ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, 0); });
   if (wide) {
     // The second pass reads only the normals, computed before it starts, and writes only its own pixels.
-    wide_normals = NormalsFromDepth(out, reference.camera, 0.05, kWideNormalStride);
+    wide_normals = NormalsFromDepth(out, reference.camera, 0.05, kRefinedNormalStride);
     ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, 1); });
-    if (normals_out != nullptr) {
-      // The network's normals are wrong where its depth was: those pixels take the normals of their refined
-      // neighbourhood.
-      const NormalMap refined_normals = NormalsFromDepth(out, reference.camera, 0.05, kWideNormalStride);
-      for (int row = 0; row < height; ++row)
-        for (int col = 0; col < width; ++col)
-          if (from_wide.at(row, col) != 0) normals_out->set_normal(row, col, refined_normals.normal(row, col));
-    }
   }
   if (stats != nullptr) {
     *stats = DepthRefinementStats();

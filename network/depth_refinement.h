@@ -69,13 +69,14 @@ std::vector<float> GreyFromRgb(const unsigned char* rgb, int width, int height);
 // The refined depth of `reference` (same size as reference.grey) against `sources`; the sources' scores are
 // aggregated as the mean of the better half (rounded up) of those that see the whole window, so one occluded
 // source does not decide. Pixels without depth stay without.
-// `normals_out`, when given, receives the normals the refined map should carry: those of the network's depth
-// (smooth, and the refinement moves depths by a fraction of a per cent; normals of the refined depth itself carry
-// its pixel-scale noise, which cost up to half of the fused points on low-texture objects), except where the wide
-// search moved a pixel, whose normal comes from its refined neighbourhood.
 DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, const std::vector<RefinementView>& sources,
-                     const DepthRefinementOptions& options, DepthRefinementStats* stats = nullptr,
-                     NormalMap* normals_out = nullptr);
+                     const DepthRefinementOptions& options, DepthRefinementStats* stats = nullptr);
+
+// The stride (pixels) of the normals of a refined depth map (core's NormalsFromDepth): the refinement moves every
+// pixel on its own, and its pixel-scale noise tilts normals taken over +-1 pixel. On the synthetic scenes 68% of
+// the normals over +-3 are within 10 degrees of the truth, 53% over +-1 (the network's smooth depth: 71%); on
+// the Middlebury rings, fusing maps with the network's normals instead kept up to half fewer points.
+constexpr int kRefinedNormalStride = 3;
 
 }  // namespace network
 }  // namespace mvs2

@@ -5,7 +5,6 @@
 
 #include <gtest/gtest.h>
 
-#include "core/depth_geometry.h"
 #include "core/error.h"
 #include "network/testing_scene.h"
 
@@ -79,10 +78,7 @@ TEST(DepthRefinement, MovesADepthOffByAFewTenthsOfAPerCentOntoTheTexturedPlane) 
     const DepthMap start = Scaled(r.truth, error);
     ASSERT_LT(FractionWithin(start, r.truth, 0.004, 5), 0.01);
     DepthRefinementStats stats;
-    NormalMap normals;
-    const DepthMap refined = RefineDepth(r.views[0], start, sources, options, &stats, &normals);
-    // The normals the refined map carries are the start's (the network's, smooth), not the refined depth's.
-    EXPECT_EQ(normals.data(), NormalsFromDepth(start, r.views[0].camera).data());
+    const DepthMap refined = RefineDepth(r.views[0], start, sources, options, &stats);
     // From none within 0.4% to most within 0.2% (0.03 pixels of disparity at these baselines).
     EXPECT_GT(FractionWithin(refined, r.truth, 0.002, 5), 0.75) << "start error " << error;
     EXPECT_GT(FractionWithin(refined, r.truth, 0.004, 5), 0.85) << "start error " << error;
@@ -127,32 +123,6 @@ TEST(DepthRefinement, TheWideSearchFindsADepthFarFromTheStartAndTheLocalOneDoesN
   EXPECT_GT(FractionWithin(wide, r.truth, 0.02, 5), 0.9);
   EXPECT_GT(FractionWithin(wide, r.truth, 0.01, 5), 0.7);
   EXPECT_GT(stats.wide, stats.pixels / 2);
-}
-
-TEST(DepthRefinement, PixelsTheWideSearchMovedCarryTheNormalsOfTheirRefinedNeighbourhood) {
-  const Rendered r = RenderSlantedPlane(3);
-  const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
-  // A fronto-parallel start behind the slanted plane: its normals are 22 degrees off the plane's.
-  DepthMap start(r.truth.width(), r.truth.height(), 7.0f);
-  DepthRefinementOptions options;
-  options.wide_hypotheses = 96;
-  NormalMap normals;
-  const DepthMap refined = RefineDepth(r.views[0], start, sources, options, nullptr, &normals);
-  const NormalMap truth_normals = NormalsFromDepth(r.truth, r.views[0].camera);
-  const Eigen::Vector3f start_normal = NormalsFromDepth(start, r.views[0].camera).normal(36, 48);
-  size_t found = 0, close = 0;
-  for (int row = 8; row < 64; ++row) {
-    for (int col = 8; col < 88; ++col) {
-      const float t = r.truth.at(row, col);
-      if (std::abs(refined.at(row, col) - t) > 0.02f * t) continue;
-      ++found;
-      const float cos_truth = normals.normal(row, col).dot(truth_normals.normal(row, col));
-      ASSERT_LT(start_normal.dot(truth_normals.normal(row, col)), std::cos(15.0 * M_PI / 180.0));
-      close += cos_truth > std::cos(15.0 * M_PI / 180.0) ? 1 : 0;
-    }
-  }
-  EXPECT_GT(found, 56u * 80u * 7 / 10);
-  EXPECT_GT(close, found * 7 / 10);
 }
 
 TEST(DepthRefinement, PixelsWithoutDepthStayWithout) {

@@ -87,7 +87,6 @@ void PatchMatchStereoOptions::Check() const {
              "patch_match_stereo: --refine_views must be in [0, 16] (0 = no refinement), got " << refine_views);
   MVS2_CHECK(refine_wide == 0 || (refine_wide >= 3 && refine_wide <= 512),
              "patch_match_stereo: --refine_wide must be 0 (off) or in [3, 512], got " << refine_wide);
-  MVS2_CHECK(refine_wide == 0 || refine_views > 0, "patch_match_stereo: --refine_wide needs --refine_views");
   MVS2_CHECK(num_threads == -1 || num_threads >= 1,
              "patch_match_stereo: --num_threads must be -1 (all cores) or at least 1, got " << num_threads);
   MVS2_CHECK(!memory_budget_gb || std::isfinite(*memory_budget_gb),
@@ -351,7 +350,7 @@ class GreyCache {
 // The network's depth of reference v refined photometrically against its first refine_views neighbours.
 DepthMap RefineAgainstNeighbours(const ViewSet& views, int v, const DepthMap& depth,
                                  const PatchMatchStereoOptions& options, GreyCache* cache,
-                                 network::DepthRefinementStats* stats, NormalMap* normals) {
+                                 network::DepthRefinementStats* stats) {
   network::RefinementView reference{views[v].camera, views[v].pose, cache->Get(views, v), views[v].depth_min,
                                     views[v].depth_max};
   std::vector<network::RefinementView> sources;
@@ -363,23 +362,7 @@ DepthMap RefineAgainstNeighbours(const ViewSet& views, int v, const DepthMap& de
   network::DepthRefinementOptions refine;
   refine.num_threads = options.num_threads;
   refine.wide_hypotheses = options.refine_wide;
-  return network::RefineDepth(reference, depth, sources, refine, stats, normals);
-}
-
-// The normals of a geometric map: those of the photometric map (already written) where the filter kept the
-// pixel, when the refinement made them (they are not the normals of the refined depth: RefineDepth); else the
-// normals of the filtered depth, as before the refinement existed.
-NormalMap GeometricNormals(const std::string& ws, const View& view, const DepthMap& depth, bool refined) {
-  if (!refined) return NormalsFromDepth(depth, view.camera);
-  const std::string path = colmap::MapPath(ws, view.name, colmap::MapKind::kNormal, "photometric");
-  NormalMap normals = colmap::ReadNormalMap(path);
-  MVS2_CHECK(normals.width() == depth.width() && normals.height() == depth.height(),
-             path << ": map is " << normals.width() << "x" << normals.height() << ", but the depth map is "
-                  << depth.width() << "x" << depth.height() << " (rerun with --overwrite)");
-  for (int row = 0; row < depth.height(); ++row)
-    for (int col = 0; col < depth.width(); ++col)
-      if (!(depth.at(row, col) > 0.0f)) normals.set_normal(row, col, Eigen::Vector3f::Zero());
-  return normals;
+  return network::RefineDepth(reference, depth, sources, refine, stats);
 }
 
 double PeakRssGb() {
@@ -610,6 +593,8 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
     CreateDirectories((fs::path(ws) / "stereo" / dir).string());
   }
   if (write_graph) CreateDirectories((fs::path(ws) / "stereo" / "consistency_graphs").string());
+  // Normals of refined maps over +-3 pixels (network::kRefinedNormalStride); the network's own smooth depth: +-1.
+  const int normal_stride = options.refine_views > 0 ? network::kRefinedNormalStride : 1;
   if (!raw_todo.empty() || !geometric_todo.empty()) {
     network::SceneInferenceOptions inference_options;
     inference_options.checkpoint_path =
@@ -642,18 +627,17 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
             result.confidence.data()[p] = 0.0f;
           }
         }
-        NormalMap normals;
         if (options.refine_views > 0) {
           network::DepthRefinementStats refined;
-          result.depth = RefineAgainstNeighbours(views, v, result.depth, options, &grey_cache, &refined, &normals);
+          result.depth = RefineAgainstNeighbours(views, v, result.depth, options, &grey_cache, &refined);
           refinement.pixels += refined.pixels;
           refinement.refined += refined.refined;
           refinement.wide += refined.wide;
           refinement.seconds += refined.seconds;
         }
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "photometric"), result.depth);
-        if (normals.empty()) normals = NormalsFromDepth(result.depth, views[v].camera);
-        WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kNormal, "photometric"), normals);
+        WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kNormal, "photometric"),
+                 NormalsFromDepth(result.depth, views[v].camera, 0.05, normal_stride));
         // Written last: its presence marks the first pass of this image as complete.
         WriteMap(ConfidencePath(ws, name), result.confidence);
         records[v].raw = raw_keys[v];
@@ -701,7 +685,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
         }
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "geometric"), result.depth);
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kNormal, "geometric"),
-                               GeometricNormals(ws, views[v], result.depth, options.refine_views > 0));
+                               NormalsFromDepth(result.depth, views[v].camera, 0.05, normal_stride));
         WriteMap(OcclusionPath(ws, name), result.occlusion);
         records[v].raw = raw_keys[v];
         records[v].geometric = geometric_keys[v];

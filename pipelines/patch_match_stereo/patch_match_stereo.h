@@ -101,12 +101,11 @@ struct PatchMatchStereoOptions {
   // Self-supervised fine-tuning steps on this scene's own view groups before predicting (0 = none).
   int adapt_iters = 0;
   // Photometric refinement of the network's depth at full resolution (network/depth_refinement.h) against this
-  // many of the reference's best neighbours (more than the network's sources may help: the refinement only
-  // scores small windows); 0 = off.
-  int refine_views = 0;
+  // many of the reference's best neighbours; 0 = off. The default is mvs2-pipeline's default preset's.
+  int refine_views = 2;
   // The refinement's wide search (DepthRefinementOptions::wide_hypotheses): where the photos do not confirm the
-  // network's depth, sweep this many depths over the view's range; 0 = off. Needs refine_views.
-  int refine_wide = 0;
+  // network's depth, sweep this many depths over the view's range; 0 = off. Nothing without refine_views.
+  int refine_wide = 48;
   // Masks of the workspace images, MASK_PATH/NAME.png as COLMAP's --StereoFusion.mask_path names them (zero =
   // excluded; resized with nearest neighbour to the map size): masked pixels get no depth and no confidence in
   // the maps computed by this run, so the geometric pass and fusion never see them. A missing mask is an error

@@ -10,6 +10,11 @@ QualityPreset GetQualityPreset(const std::string& name) {
   // Sources: the weights' own group size (num_views 0). D: on the held-out scenes of bench/run_depth_bench.sh
   // (sources 2) the shipped weights, trained at D = 48, score Abs Rel 0.076 / 0.065 / 0.061 / 0.064 at D = 48 /
   // 64 / 96 / 128, and 4 sources instead of 2 nearly double the error (docs/BENCHMARKS.md, "Depth").
+  // Refinement (network/depth_refinement.h) and the fusion's 20 degrees of normal error: measured on the rendered
+  // scenes and the Middlebury rings of bench/run_quality_bench.sh (docs/BENCHMARKS.md, "Quality"). The normals of
+  // these maps come from their depth, noisier than those colmap's patch match estimates, which its default of 10
+  // degrees is made for: 20 kept 1.8-2.2x the points on the Middlebury rings at the same fraction in their boxes.
+  preset.fusion.max_normal_error = 20.0;
   if (name == "fast") {
     preset.max_image_size = 800;
     preset.num_depths = 64;
@@ -19,15 +24,16 @@ QualityPreset GetQualityPreset(const std::string& name) {
     preset.max_image_size = 1600;
     preset.num_depths = 96;
     preset.num_views = 0;
+    preset.refine_views = 2;
+    preset.refine_wide = 48;
     preset.fusion.min_num_pixels = 3;
   } else if (name == "high") {
     preset.max_image_size = 2400;
     preset.num_depths = 128;
     preset.num_views = 0;
+    preset.refine_views = 4;
+    preset.refine_wide = 96;
     preset.fusion.min_num_pixels = 3;
-    preset.fusion.max_reproj_error = 1.0;
-    preset.filters.sor_neighbors = 16;
-    preset.filters.sor_std_ratio = 3.0;
   } else {
     MVS2_THROW("--quality must be fast, default or high, got '" << name << "'");
   }
