@@ -13,6 +13,7 @@ mvs2_library(mvs2_colmap_plugin
     consistency_graph.cc
     dense_io.cc
     depth_range.cc
+    exif_gps.cc
     image_codecs.cc
     model_stats.cc
     ply_io.cc

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "colmap_plugin/exif_gps.h"
 #include "core/progress.h"
 
 namespace mvs2 {
@@ -45,12 +46,37 @@ struct SfmOptions {
   // One camera shared by all images (photos from one camera with fixed zoom, the usual case for a small set):
   // pooling every image's constraints on the intrinsics is what registers all 16 templeSparseRing views.
   bool single_camera = true;
-  // "auto": exhaustive up to exhaustive_max_images images, sequential above; "exhaustive": every pair
-  // (best for small unordered sets); "sequential": each image with its `sequential_overlap` successors in file
-  // name order (video-like, ordered sets).
+  // Which image pairs are matched (docs/PIPELINE.md, "Matching"):
+  //   "exhaustive"  every pair, n(n-1)/2: best for small unordered sets, quadratic in time.
+  //   "sequential"  each image with its `sequential_overlap` successors in file-name order (video frames,
+  //                 photos taken along a path); no loop closure.
+  //   "vocab_tree"  each image with the `vocab_tree_num_images` images most similar to it by a vocabulary tree
+  //                 of SIFT words (colmap vocab_tree_matcher): at most n * vocab_tree_num_images pairs. The tree
+  //                 is `vocab_tree_path` when given, else built from this scene's own features (colmap
+  //                 vocab_tree_builder) and kept in `vocab_tree_cache_dir`, reused while the photos are the same.
+  //   "spatial"     each image with its `spatial_max_num_neighbors` nearest images by the GPS position in its
+  //                 EXIF, up to `spatial_max_distance` metres (colmap spatial_matcher); images without GPS get
+  //                 no pairs.
+  //   "auto"        exhaustive up to exhaustive_max_images images; above, spatial when every image has a GPS
+  //                 position and they span at least kAutoSpatialMinSpreadMetres, else vocab_tree. Never
+  //                 sequential: file names do not tell video frames from a camera's numbered photos.
   std::string matcher = "auto";
+  // 150 images: exhaustive's n(n-1)/2 = 11,175 pairs are about what the vocabulary tree matches at its default
+  // 50 neighbours (up to 7,500 pairs, plus building the tree); the crossing is near 2 * vocab_tree_num_images.
   int exhaustive_max_images = 150;
   int sequential_overlap = 10;
+  // Nearest images by the tree matched per image (VocabTreeMatching.num_images).
+  int vocab_tree_num_images = 50;
+  // A tree file in colmap's format to use instead of building one (e.g. one of COLMAP's published trees).
+  std::string vocab_tree_path;
+  // Where the tree built from the scene's features is kept as vocab_tree_KEY.bin (KEY: the photos' content, the
+  // feature count and the tree's size); empty = WORKSPACE/.mvs2/vocab_tree. Written atomically.
+  std::string vocab_tree_cache_dir;
+  // The photos' content fingerprint when the caller already has one (the pipeline's); empty = hashed here.
+  std::string images_fingerprint;
+  // Spatial matcher: neighbours per image and their farthest distance in metres (COLMAP's defaults).
+  int spatial_max_num_neighbors = 50;
+  double spatial_max_distance = 100.0;
   // SIFT features per image (COLMAP's default).
   int max_num_features = 8192;
   // Mapper registration thresholds, relaxed from COLMAP's defaults (30, 0.25, 100): small sets of a few dozen
@@ -80,6 +106,19 @@ struct SfmOptions {
   void Check() const;
 };
 
+// "auto" picks spatial only when the GPS positions span at least this many metres: below it, consumer GPS
+// error (about 5 m) is as large as the distances between photos and says nothing about which ones overlap.
+constexpr double kAutoSpatialMinSpreadMetres = 20.0;
+
+// The matcher that runs for `num_images` images with `num_with_gps` GPS positions spanning `gps_spread_m`
+// metres, and why, in one line (the "auto" rule above; an explicit choice is returned as it is). Throws when
+// "spatial" is asked for and no image has GPS.
+struct MatcherChoice {
+  std::string matcher;  // exhaustive, sequential, vocab_tree or spatial
+  std::string reason;
+};
+MatcherChoice ChooseMatcher(const SfmOptions& options, size_t num_images, size_t num_with_gps, double gps_spread_m);
+
 struct SfmStepTiming {
   std::string step;  // "feature_extractor", ...
   double seconds = 0.0;
@@ -94,6 +133,12 @@ struct SfmResult {
   std::vector<std::string> dropped_images;     // input images not in the kept model, sorted
   std::vector<SfmStepTiming> timings;
   std::string log_dir;                   // WORKSPACE/sfm/logs, one log per step
+  MatcherChoice matcher;                 // what matched the images, and why
+  std::string vocab_tree_path;           // the tree vocab_tree used (empty for the other matchers)
+  std::string vocab_tree_origin;         // "built" in this run, "reused" from the cache, or "given"
+  size_t num_images_with_gps = 0;        // images whose EXIF had a GPS position
+  size_t num_matched_pairs = 0;          // image pairs the matcher matched (rows of the database's matches)
+  size_t num_verified_pairs = 0;         // of those, pairs with a verified two-view geometry
 };
 
 // Runs feature extraction, matching, the mapper and image_undistorter on the photos in `image_path`. Everything
@@ -102,13 +147,25 @@ struct SfmResult {
 // Throws when a step fails or the mapper registers nothing.
 SfmResult RunSfm(const std::string& image_path, const std::string& workspace_path, const SfmOptions& options);
 
-// The images table of a COLMAP database (database.db): id, name and camera of every image, by id.
+// The images table of a COLMAP database (database.db): id, name, camera and GPS position of every image, by id.
 struct DatabaseImage {
   uint32_t image_id = 0;
   std::string name;
   uint32_t camera_id = 0;
+  // The position prior feature_extractor read from the EXIF (latitude, longitude, altitude); colmap stores NaN,
+  // which SQLite keeps as NULL, for photos without GPS.
+  bool has_gps = false;
+  GpsPosition gps;
 };
 std::vector<DatabaseImage> ReadDatabaseImages(const std::string& database_path);
+
+// Image pairs in a database: rows of the matches table (pairs the matcher compared) and of two_view_geometries
+// with at least one inlier (pairs it verified).
+struct DatabasePairCounts {
+  size_t matched = 0;
+  size_t verified = 0;
+};
+DatabasePairCounts CountDatabasePairs(const std::string& database_path);
 
 // A model with known cameras and poses but no 3D points (poses from a rig, a robot, a benchmark's exact
 // cameras) gets its points as in COLMAP's FAQ "reconstruct sparse model from known camera poses": features and
@@ -117,8 +174,9 @@ std::vector<DatabaseImage> ReadDatabaseImages(const std::string& database_path);
 // model is first rewritten into work_dir/known/ with the database's image and camera ids (feature_extractor,
 // one camera per image, numbers images in the order its threads finish them). The result,
 // the given poses with triangulated points, is written to work_dir/triangulated/ and its path returned; logs go
-// to work_dir/logs/. Throws when a step fails or no point is triangulated. Only image_path, colmap_binary,
-// matcher, exhaustive_max_images, sequential_overlap, max_num_features and num_threads of `options` are used.
+// to work_dir/logs/. Throws when a step fails or no point is triangulated. The matcher is chosen as RunSfm
+// chooses it (a vocabulary tree is kept in options.vocab_tree_cache_dir, or work_dir/../vocab_tree); of the
+// rest of `options` only colmap_binary, max_num_features and num_threads are used.
 std::string TriangulateKnownPoses(const std::string& image_path, const std::string& model_path,
                                   const std::string& work_dir, const SfmOptions& options);
 

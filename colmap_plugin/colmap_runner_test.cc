@@ -65,8 +65,13 @@ TEST(ColmapRunnerTest, OptionsCheckNamesTheField) {
   SfmOptions options;
   EXPECT_NO_THROW(options.Check());
   options.matcher = "vocab";
-  EXPECT_THAT([&] { options.Check(); }, ThrowsMessage<Error>(HasSubstr("matcher must be auto, exhaustive or "
-                                                                       "sequential, got 'vocab'")));
+  EXPECT_THAT([&] { options.Check(); },
+              ThrowsMessage<Error>(HasSubstr("matcher must be auto, exhaustive, sequential, vocab_tree or spatial, "
+                                             "got 'vocab'")));
+  options = SfmOptions();
+  options.vocab_tree_path = "/nonexistent/tree.bin";
+  EXPECT_THAT([&] { options.Check(); },
+              ThrowsMessage<Error>(HasSubstr("/nonexistent/tree.bin: the vocabulary tree file does not exist")));
   options = SfmOptions();
   options.camera_model = "PINHOL";
   EXPECT_THAT([&] { options.Check(); }, ThrowsMessage<Error>(HasSubstr("camera_model 'PINHOL'")));
@@ -142,12 +147,90 @@ TEST(ColmapRunnerTest, KeepsTheLargestModelAndReportsDroppedImages) {
   EXPECT_THAT(ReadFile(dir / "ws/sfm/logs/04_image_undistorter.log"),
               HasSubstr("--input_path " + (dir / "ws/sfm/sparse/1")));
   EXPECT_THAT(FormatSfmResult(result), HasSubstr("1 image(s) dropped: img3.png"));
-  // Sequential matching when asked for (or above exhaustive_max_images in auto mode).
-  options.matcher = "auto";
-  options.exhaustive_max_images = 4;
+  EXPECT_EQ(result.matcher.matcher, "exhaustive");
+  EXPECT_EQ(result.matcher.reason, "auto: 5 images, at most 150 match every pair");
+  // Sequential matching when asked for.
+  options.matcher = "sequential";
   const SfmResult sequential = RunSfm(dir / "images", dir / "ws", options);
   EXPECT_EQ(sequential.timings[1].step, "sequential_matcher");
   EXPECT_THAT(ReadFile(dir / "ws/sfm/logs/02_sequential_matcher.log"), HasSubstr("--SequentialMatching.overlap 10"));
+}
+
+TEST(ColmapRunnerTest, AutoMatcherIsExhaustiveForSmallSetsThenSpatialWithGpsElseVocabTree) {
+  SfmOptions options;
+  options.exhaustive_max_images = 100;
+  EXPECT_EQ(ChooseMatcher(options, 100, 0, 0).matcher, "exhaustive");
+  EXPECT_EQ(ChooseMatcher(options, 100, 100, 5000).matcher, "exhaustive");
+  EXPECT_EQ(ChooseMatcher(options, 101, 0, 0).matcher, "vocab_tree");
+  EXPECT_EQ(ChooseMatcher(options, 101, 0, 0).reason, "auto: 101 images, more than 100");
+  const MatcherChoice spatial = ChooseMatcher(options, 101, 101, 250);
+  EXPECT_EQ(spatial.matcher, "spatial");
+  EXPECT_EQ(spatial.reason, "auto: 101 images, more than 100, every one with GPS, spread over 250 m");
+  // Some without GPS: they would get no pairs.
+  EXPECT_EQ(ChooseMatcher(options, 101, 100, 250).matcher, "vocab_tree");
+  EXPECT_THAT(ChooseMatcher(options, 101, 100, 250).reason, HasSubstr("1 without GPS"));
+  // GPS too close together to tell neighbours apart.
+  EXPECT_EQ(ChooseMatcher(options, 101, 101, kAutoSpatialMinSpreadMetres - 1).matcher, "vocab_tree");
+  EXPECT_THAT(ChooseMatcher(options, 101, 101, 12).reason, HasSubstr("GPS spread over only 12 m"));
+  // An explicit choice stands, whatever the count.
+  for (const char* matcher : {"exhaustive", "sequential", "vocab_tree"}) {
+    options.matcher = matcher;
+    EXPECT_EQ(ChooseMatcher(options, 5000, 5000, 1e4).matcher, matcher);
+    EXPECT_EQ(ChooseMatcher(options, 5000, 5000, 1e4).reason, "asked for");
+  }
+  options.matcher = "spatial";
+  EXPECT_EQ(ChooseMatcher(options, 10, 10, 1).matcher, "spatial");
+  EXPECT_THAT(ChooseMatcher(options, 10, 7, 1).reason, HasSubstr("7 of 10 images have GPS (the others get no pairs)"));
+  EXPECT_THAT([&] { ChooseMatcher(options, 10, 0, 0); },
+              ThrowsMessage<Error>(HasSubstr("--matcher spatial: none of the 10 images has a GPS position")));
+}
+
+TEST(ColmapRunnerTest, ExifGpsIsWhatColmapReadsIntoTheDatabase) {
+  test::TempDir dir;
+  CreateDirectories(dir / "images");
+  RgbImage image(64, 48);
+  for (int y = 0; y < 48; ++y)
+    for (int x = 0; x < 64; ++x)
+      for (int c = 0; c < 3; ++c) image.at(y, x, c) = static_cast<uint8_t>((x * 37 + y * 91 + c * 53) % 251);
+  WriteImage(dir / "plain.jpg", image);
+  const std::string plain = ReadFile(dir / "plain.jpg");
+  const GpsPosition paris{48.858370, 2.294481, 35.25}, sydney{-33.856784, 151.215297, -2.5};
+  WriteTextFileAtomic(dir / "images/a.jpg", AddExifGps(plain, paris));
+  WriteTextFileAtomic(dir / "images/b.jpg", AddExifGps(plain, sydney));
+  WriteTextFileAtomic(dir / "images/c.jpg", plain);
+  EXPECT_THAT([&] { AddExifGps(AddExifGps(plain, paris), paris); }, ThrowsMessage<Error>(HasSubstr("already has")));
+  EXPECT_THAT([&] { AddExifGps("GIF89a", paris); }, ThrowsMessage<Error>(HasSubstr("not a JPEG")));
+  EXPECT_THAT([&] { AddExifGps(plain, {91, 0, 0}); }, ThrowsMessage<Error>(HasSubstr("latitude 91")));
+  // The decoder still reads the file.
+  EXPECT_EQ(ReadImage(dir / "images/a.jpg").width(), 64);
+
+  const std::string database = dir / "database.db";
+  RunColmapStep(FindColmapBinary(), "feature_extractor",
+                {"--log_to_stderr", "1", "--database_path", database, "--image_path", dir / "images",
+                 "--SiftExtraction.use_gpu", "0", "--SiftExtraction.num_threads", "1"},
+                dir / "extract.log");
+  const std::vector<DatabaseImage> images = ReadDatabaseImages(database);
+  ASSERT_EQ(images.size(), 3u);
+  std::map<std::string, DatabaseImage> by_name;
+  for (const DatabaseImage& entry : images) by_name[entry.name] = entry;
+  // colmap (through FreeImage) reads seconds of arc to 1/100: 3e-6 degrees, 0.3 m.
+  for (const auto& [name, gps] : {std::pair<std::string, GpsPosition>{"a.jpg", paris}, {"b.jpg", sydney}}) {
+    ASSERT_TRUE(by_name[name].has_gps) << name;
+    EXPECT_NEAR(by_name[name].gps.latitude_deg, gps.latitude_deg, 3e-6) << name;
+    EXPECT_NEAR(by_name[name].gps.longitude_deg, gps.longitude_deg, 3e-6) << name;
+    // colmap 3.8 ignores GPSAltitudeRef: 2.5 m below sea level reads as 2.5 m above (the spatial matcher
+    // ignores altitude by default, and so does ours).
+    EXPECT_NEAR(by_name[name].gps.altitude_m, std::abs(gps.altitude_m), 1e-3) << name;
+    EXPECT_LT(GpsHorizontalDistance(by_name[name].gps, gps), 0.5) << name;
+  }
+  EXPECT_FALSE(by_name["c.jpg"].has_gps);
+
+  // Local metres and back.
+  const GpsPosition moved = GpsFromLocal(paris, Eigen::Vector3d(300, -400, 10));
+  EXPECT_NEAR(GpsHorizontalDistance(paris, moved), 500.0, 0.01);
+  EXPECT_NEAR(moved.altitude_m, 45.25, 1e-9);
+  EXPECT_LT(moved.latitude_deg, paris.latitude_deg);
+  EXPECT_GT(moved.longitude_deg, paris.longitude_deg);
 }
 
 // Middlebury *_par.txt: name, K (row-major), R (row-major), t; world to camera.
