@@ -31,11 +31,21 @@ int RunSfmCommand(int argc, char** argv) {
       ("SfM.single_camera", po::value<bool>(&sfm.single_camera)->default_value(sfm.single_camera),
        "one camera shared by all photos")
       ("SfM.matcher", po::value<std::string>(&sfm.matcher)->default_value(sfm.matcher),
-       "auto, exhaustive or sequential")
+       "auto, exhaustive, sequential, vocab_tree or spatial (auto: exhaustive up to SfM.exhaustive_max_images "
+       "photos; above, spatial when every photo has GPS, else vocab_tree)")
       ("SfM.exhaustive_max_images", po::value<int>(&sfm.exhaustive_max_images)->default_value(
            sfm.exhaustive_max_images), "auto matcher: exhaustive up to this many photos")
       ("SfM.sequential_overlap", po::value<int>(&sfm.sequential_overlap)->default_value(sfm.sequential_overlap),
        "sequential matcher: successors matched per photo")
+      ("SfM.vocab_tree_num_images", po::value<int>(&sfm.vocab_tree_num_images)->default_value(
+           sfm.vocab_tree_num_images), "vocab_tree matcher: most similar photos matched per photo")
+      ("SfM.vocab_tree_path", po::value<std::string>(&sfm.vocab_tree_path),
+       "vocab_tree matcher: a colmap vocabulary tree file (default: built from the photos' own features and kept "
+       "in WORKSPACE/.mvs2/vocab_tree)")
+      ("SfM.spatial_max_num_neighbors", po::value<int>(&sfm.spatial_max_num_neighbors)->default_value(
+           sfm.spatial_max_num_neighbors), "spatial matcher: nearest photos by GPS matched per photo")
+      ("SfM.spatial_max_distance", po::value<double>(&sfm.spatial_max_distance)->default_value(
+           sfm.spatial_max_distance), "spatial matcher: farthest neighbour, metres")
       ("SfM.refine_principal_point", po::value<bool>(&sfm.refine_principal_point)->default_value(
            sfm.refine_principal_point), "bundle adjustment refines the shared camera's principal point")
       ("SfM.max_num_features", po::value<int>(&sfm.max_num_features)->default_value(sfm.max_num_features),

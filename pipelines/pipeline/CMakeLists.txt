@@ -71,6 +71,11 @@ if(MVS2_BUILD_TESTS)
     LIBS mvs2_pipeline mvs2_synth mvs2_network mvs2_colmap_plugin_testing ${TORCH_LIBRARIES} ${OpenCV_LIBS})
   target_include_directories(pipeline_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
   add_dependencies(pipeline_test mvs2-pipeline mvs2)
+  # The matchers against exhaustive matching with the real colmap on a rendered scene.
+  mvs2_test(matching_test
+    SOURCES
+      matching_test.cc
+    LIBS mvs2_synth mvs2_colmap_plugin)
   # The real binary killed at random moments, on a full disk and on read-only folders (mounts need root).
   mvs2_test(soak_test
     SOURCES

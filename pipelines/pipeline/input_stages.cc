@@ -135,6 +135,11 @@ colmap::SfmOptions Pipeline::SfmSettings() {
   sfm.camera_model = options_.camera_model;
   sfm.single_camera = options_.single_camera;
   sfm.matcher = options_.matcher;
+  sfm.exhaustive_max_images = options_.exhaustive_max_images;
+  sfm.vocab_tree_path = options_.vocab_tree_path;
+  // Kept across reruns (the sfm stage clears OUT/sfm): a resumed or repeated SfM of the same photos reuses it.
+  sfm.vocab_tree_cache_dir = (fs::path(out_) / ".mvs2" / "vocab_tree").string();
+  sfm.images_fingerprint = photos_fingerprint_;
   sfm.max_image_size = settings_.preset.max_image_size;
   sfm.num_threads = options_.num_threads;
   if (!options_.mask_path.empty()) {
@@ -175,8 +180,12 @@ void Pipeline::RunSfmStage(StageRecord* record) {
                                     << "; at least " << options_.min_registered_images << " are needed");
   record->results["registered"] = JoinStrings(result.registered_images, "\t");
   record->results["dropped"] = JoinStrings(result.dropped_images, "\t");
+  record->results["matcher"] = result.matcher.matcher;
+  record->results["matcher_reason"] = result.matcher.reason;
+  record->results["matched_pairs"] = std::to_string(result.num_matched_pairs);
   record->results["detail"] = std::to_string(registered) + " of " + std::to_string(result.input_images.size()) +
-                              " images registered";
+                              " images registered, " + result.matcher.matcher + " matcher (" +
+                              result.matcher.reason + "), " + std::to_string(result.num_matched_pairs) + " pairs";
   UndistortMasks(result.model_path, record);
   RestoreRegistration(*record);
 }

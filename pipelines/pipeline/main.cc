@@ -61,7 +61,13 @@ int main(int argc, char** argv) {
     ("threads", po::value(&options.num_threads)->default_value(options.num_threads), "-1 = all cores")
     ("camera_model", po::value(&options.camera_model)->default_value(options.camera_model), "COLMAP camera model for SfM")
     ("single_camera", po::value(&single_camera)->default_value(single_camera), "1: one camera for all photos, 0: one per photo")
-    ("matcher", po::value(&options.matcher)->default_value(options.matcher), "auto | exhaustive | sequential")
+    ("matcher", po::value(&options.matcher)->default_value(options.matcher),
+     "auto | exhaustive | sequential | vocab_tree | spatial (auto: exhaustive up to --exhaustive_max_images photos; "
+     "above, spatial when every photo has GPS, else vocab_tree)")
+    ("exhaustive_max_images", po::value(&options.exhaustive_max_images)->default_value(options.exhaustive_max_images),
+     "auto matcher: match every pair up to this many photos")
+    ("vocab_tree_path", po::value(&options.vocab_tree_path),
+     "vocab_tree matcher: a colmap vocabulary tree file (default: built from the photos' features)")
     ("sparse", po::value(&options.sparse_path), "existing COLMAP model of these photos: skip SfM")
     ("align_to", po::value(&options.align_to),
      "reference model of the same images: move the result into its frame (similarity of camera centres)")

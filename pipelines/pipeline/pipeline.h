@@ -51,7 +51,12 @@ struct PipelineOptions {
   // SfM (ignored with sparse_path).
   std::string camera_model = "SIMPLE_RADIAL";
   bool single_camera = true;
-  std::string matcher = "auto";  // auto | exhaustive | sequential
+  // auto | exhaustive | sequential | vocab_tree | spatial (colmap_plugin/colmap_runner.h, docs/PIPELINE.md).
+  std::string matcher = "auto";
+  // "auto" matches every pair up to this many photos.
+  int exhaustive_max_images = 150;
+  // A colmap vocabulary tree file for vocab_tree; empty = built from the photos' features in OUT/.mvs2/vocab_tree.
+  std::string vocab_tree_path;
   // An existing COLMAP model (folder with cameras/images/points3D, or its parent with 0/): SfM is skipped and
   // the photos are undistorted with this model.
   std::string sparse_path;

@@ -433,6 +433,42 @@ TEST_F(PipelineTest, ImagesSfmCannotRegisterAreNamed) {
   EXPECT_NE(result.output.find("n0.png, n1.png, n2.png, n3.png"), std::string::npos) << result.output;
 }
 
+// The matcher is the SfM stage's: the summary says which ran and why, another one reruns SfM, the same one
+// does not, and the vocabulary tree built from the photos stays in OUT/.mvs2 for the next SfM of them.
+TEST_F(PipelineTest, TheMatcherIsSaidAndRecordedAndAnotherOneRerunsSfm) {
+  test::TempDir tmp;
+  WriteRingScene(tmp / "scene", 240, 180, 1);
+  const std::string images = tmp / "scene/images", out = tmp / "out";
+  const test::CommandResult tree = Pipeline(images, out, "--stop_after sfm --exhaustive_max_images 8");
+  ASSERT_EQ(tree.exit_code, 0) << tree.output;
+  EXPECT_NE(tree.output.find("vocab_tree matcher (auto: 12 images, more than 8)"), std::string::npos) << tree.output;
+  EXPECT_NE(tree.output.find("(built)"), std::string::npos) << tree.output;
+  ASSERT_TRUE(fs::is_directory(out + "/.mvs2/vocab_tree"));
+  EXPECT_EQ(CountFiles(out + "/.mvs2/vocab_tree", ".bin"), 1);
+  EXPECT_NE(ReadFile(out + "/.mvs2/sfm.done").find("option.matcher=auto: spatial or vocab_tree"), std::string::npos);
+
+  // A threshold on the same side changes nothing; exhaustive runs SfM again.
+  const test::CommandResult same = Pipeline(images, out, "--stop_after sfm --exhaustive_max_images 9");
+  ASSERT_EQ(same.exit_code, 0) << same.output;
+  EXPECT_NE(same.output.find("sfm: done before, skipped"), std::string::npos) << same.output;
+  const test::CommandResult exhaustive = Pipeline(images, out, "--stop_after sfm --matcher exhaustive");
+  ASSERT_EQ(exhaustive.exit_code, 0) << exhaustive.output;
+  EXPECT_NE(exhaustive.output.find("sfm: done in"), std::string::npos) << exhaustive.output;
+  EXPECT_NE(exhaustive.output.find("exhaustive matcher (asked for), 66 pairs"), std::string::npos) << exhaustive.output;
+  // Back to the tree: SfM again, with the tree reused.
+  const test::CommandResult again = Pipeline(images, out, "--stop_after sfm --matcher vocab_tree");
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_NE(again.output.find("vocab_tree matcher (asked for)"), std::string::npos) << again.output;
+  EXPECT_NE(again.output.find("(reused)"), std::string::npos) << again.output;
+
+  ExpectOneLineError(Pipeline(images, out, "--matcher vocab"),
+                     "--matcher must be auto, exhaustive, sequential, vocab_tree or spatial, got 'vocab'");
+  ExpectOneLineError(Pipeline(images, out, "--vocab_tree_path " + Quote(tmp / "none.bin")),
+                     "--vocab_tree_path " + tmp / "none.bin" + ": the vocabulary tree file does not exist");
+  ExpectOneLineError(Pipeline(images, out, "--matcher spatial"),
+                     "--matcher spatial: none of the 12 images has a GPS position in its EXIF");
+}
+
 // The example scripts of examples/, on the tiny scene with its exact model (no SfM).
 TEST_F(PipelineTest, ExamplesRun) {
   test::TempDir tmp;

@@ -86,6 +86,14 @@ void Pipeline::CheckOptions() {
   if (!o.sparse_path.empty()) {
     MVS2_CHECK(fs::is_directory(o.sparse_path), "--sparse " << o.sparse_path << ": the model folder does not exist");
   }
+  static const char* const kMatchers[] = {"auto", "exhaustive", "sequential", "vocab_tree", "spatial"};
+  MVS2_CHECK(std::find(std::begin(kMatchers), std::end(kMatchers), o.matcher) != std::end(kMatchers),
+             "--matcher must be auto, exhaustive, sequential, vocab_tree or spatial, got '" << o.matcher << "'");
+  MVS2_CHECK(o.exhaustive_max_images >= 2, "--exhaustive_max_images must be at least 2, got " << o.exhaustive_max_images);
+  if (!o.vocab_tree_path.empty()) {
+    MVS2_CHECK(fs::is_regular_file(o.vocab_tree_path),
+               "--vocab_tree_path " << o.vocab_tree_path << ": the vocabulary tree file does not exist");
+  }
   if (!o.align_to.empty()) {
     MVS2_CHECK(fs::is_directory(o.align_to), "--align_to " << o.align_to << ": the model folder does not exist");
   }
@@ -196,6 +204,7 @@ void Pipeline::ClearDenseWorkspace() {
 PipelineSummary Pipeline::Run() {
   CheckOptions();
   const std::string fingerprint = FingerprintPhotos(&images_, &summary_.skipped_files);
+  photos_fingerprint_ = fingerprint;
   summary_.num_input_images = static_cast<int>(images_.size());
   std::unique_ptr<FileLock> lock;
   PrepareOutput(fingerprint, &lock);
@@ -237,14 +246,28 @@ PipelineSummary Pipeline::Run() {
   auto needed = [this](double estimate_gb) {
     return options_.min_free_space_gb ? *options_.min_free_space_gb : estimate_gb;
   };
+  // The matcher as it will run: "auto" is exhaustive up to --exhaustive_max_images photos (recorded as "auto",
+  // as before there was a choice above it), and above it the photos themselves (their GPS) decide, so only
+  // the side of the threshold is recorded. A given tree is recorded by its content.
+  std::string matcher = options_.matcher, vocab_tree;
+  if (matcher == "auto" && static_cast<int>(images_.size()) > options_.exhaustive_max_images) {
+    matcher = "auto: spatial or vocab_tree";
+  }
+  if (!options_.vocab_tree_path.empty() && (matcher == "vocab_tree" || matcher.rfind("auto:", 0) == 0)) {
+    vocab_tree = fs::absolute(options_.vocab_tree_path).string() + " " +
+                 HexDigest(Fnv1a64(ReadFile(options_.vocab_tree_path)));
+  }
+  KeyValues sfm_options = {{"camera_model", options_.camera_model},
+                           {"single_camera", std::to_string(options_.single_camera)},
+                           {"matcher", matcher}};
+  if (!vocab_tree.empty()) sfm_options.push_back({"vocab_tree", vocab_tree});
+  for (const auto& entry : KeyValues{{"max_image_size", std::to_string(p.max_image_size)},
+                                     {"mask_path", mask_path},
+                                     {"masks_hash", masks_hash}}) {
+    sfm_options.push_back(entry);
+  }
   if (options_.sparse_path.empty()) {
-    stages.push_back({"sfm", "structure from motion and undistortion (colmap)",
-                      {{"camera_model", options_.camera_model},
-                       {"single_camera", std::to_string(options_.single_camera)},
-                       {"matcher", options_.matcher},
-                       {"max_image_size", std::to_string(p.max_image_size)},
-                       {"mask_path", mask_path},
-                       {"masks_hash", masks_hash}},
+    stages.push_back({"sfm", "structure from motion and undistortion (colmap)", sfm_options,
                       [this](StageRecord* r) { RunSfmStage(r); },
                       [this](const StageRecord& r) { RestoreRegistration(r); },
                       [this, needed]() { return needed(2.0 * image_bytes_ / kGb + 0.2); }});

@@ -80,6 +80,7 @@ class Pipeline {
   Settings settings_;
   PipelineSummary summary_;
   std::vector<std::string> images_;  // the photos, relative names
+  std::string photos_fingerprint_;   // their names and bytes (FingerprintPhotos)
   int max_width_ = 0, max_height_ = 0;
   double image_bytes_ = 0;
   std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
