@@ -4,6 +4,13 @@
 //       TXT model (PINHOLE cameras, no points), for `mvs2-pipeline --align_to OUT_DIR`;
 //   scene_tools bbox_fraction FUSED_PLY x0 y0 z0 x1 y1 z1
 //       prints "points N inside M fraction F" for the points of a fused.ply inside the box.
+// and of bench/run_matcher_bench.sh for rendered scenes:
+//   scene_tools gps_images SPARSE IMAGES OUT_DIR METRES_PER_UNIT
+//       the images of a model as JPEG files OUT_DIR/STEM.jpg whose EXIF carries the GPS position of their exact
+//       camera centre (x east, y north, z up, METRES_PER_UNIT metres per scene unit, around 47.3769 N 8.5417 E);
+//   scene_tools camera_error EXACT_SPARSE MODEL
+//       prints "cameras N diameter D mean E max M" for the camera centres of MODEL against EXACT_SPARSE after a
+//       similarity alignment (colmap_plugin/alignment.h), in scene units.
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
@@ -13,7 +20,12 @@
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
 
+#include <filesystem>
+
+#include "colmap_plugin/alignment.h"
 #include "colmap_plugin/dense_io.h"
+#include "colmap_plugin/exif_gps.h"
+#include "core/file_io.h"
 #include "colmap_plugin/sparse_model.h"
 #include "core/error.h"
 
@@ -68,6 +80,48 @@ int BboxFraction(const std::string& ply, const Eigen::AlignedBox3d& box) {
   return 0;
 }
 
+int GpsImages(const std::string& sparse, const std::string& images, const std::string& out_dir, double scale) {
+  const mvs2::colmap::Reconstruction model = mvs2::colmap::ReadSparseModel(sparse);
+  const mvs2::colmap::GpsPosition origin{47.3769, 8.5417, 400.0};
+  mvs2::CreateDirectories(out_dir);
+  for (const mvs2::colmap::Image& image : model.images) {
+    const std::string jpeg = out_dir + "/" + std::filesystem::path(image.name).stem().string() + ".jpg";
+    mvs2::colmap::WriteImage(jpeg, mvs2::colmap::ReadImage(images + "/" + image.name));
+    const mvs2::colmap::GpsPosition gps = mvs2::colmap::GpsFromLocal(origin, scale * image.pose.center());
+    mvs2::WriteTextFileAtomic(jpeg, mvs2::colmap::AddExifGps(mvs2::ReadFile(jpeg), gps));
+  }
+  std::cout << "scene_tools: " << model.images.size() << " JPEG images with GPS in " << out_dir << std::endl;
+  return 0;
+}
+
+int CameraError(const std::string& exact_path, const std::string& model_path) {
+  const mvs2::colmap::Reconstruction exact = mvs2::colmap::ReadSparseModel(exact_path);
+  const mvs2::colmap::Reconstruction model = mvs2::colmap::ReadSparseModel(model_path);
+  std::vector<Eigen::Vector3d> source, target;
+  for (const mvs2::colmap::Image& image : model.images) {
+    // The GPS copies are STEM.jpg of the exact model's STEM.png.
+    const std::string stem = std::filesystem::path(image.name).stem().string();
+    for (const mvs2::colmap::Image& e : exact.images) {
+      if (std::filesystem::path(e.name).stem().string() != stem) continue;
+      source.push_back(image.pose.center());
+      target.push_back(e.pose.center());
+    }
+  }
+  MVS2_CHECK(source.size() >= 3, model_path << ": only " << source.size() << " cameras are in " << exact_path);
+  double diameter = 0;
+  for (const Eigen::Vector3d& a : target)
+    for (const Eigen::Vector3d& b : target) diameter = std::max(diameter, (a - b).norm());
+  const mvs2::colmap::AlignmentResult alignment = mvs2::colmap::AlignSimilarity(source, target);
+  double mean = 0, worst = 0;
+  for (double e : alignment.residuals) {
+    mean += e / alignment.residuals.size();
+    worst = std::max(worst, e);
+  }
+  std::cout << "cameras " << source.size() << " diameter " << diameter << " mean " << mean << " max " << worst
+            << std::endl;
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -83,8 +137,14 @@ int main(int argc, char** argv) {
       box.max() << ParseNumber(argv[6], "x1"), ParseNumber(argv[7], "y1"), ParseNumber(argv[8], "z1");
       return BboxFraction(argv[2], box);
     }
+    if (command == "gps_images" && argc == 6) {
+      return GpsImages(argv[2], argv[3], argv[4], ParseNumber(argv[5], "metres per unit"));
+    }
+    if (command == "camera_error" && argc == 4) return CameraError(argv[2], argv[3]);
     std::cerr << "usage: scene_tools middlebury_model PAR_TXT WIDTH HEIGHT OUT_DIR\n"
-                 "       scene_tools bbox_fraction FUSED_PLY x0 y0 z0 x1 y1 z1\n";
+                 "       scene_tools bbox_fraction FUSED_PLY x0 y0 z0 x1 y1 z1\n"
+                 "       scene_tools gps_images SPARSE IMAGES OUT_DIR METRES_PER_UNIT\n"
+                 "       scene_tools camera_error EXACT_SPARSE MODEL\n";
     return 2;
   } catch (const std::exception& e) {
     std::cerr << e.what() << std::endl;
