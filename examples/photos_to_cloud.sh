@@ -11,6 +11,8 @@
 #   --quality high       2400 px images, 192 planes, 6 source views (slow on a CPU)
 #   --mesh               also OUT/meshed-poisson.ply (colmap poisson_mesher)
 #   --matcher sequential photos taken along a path (video frames): match each with its successors only
+#                        (above 150 photos auto already matches fewer pairs than all: spatial when they carry
+#                        GPS, else a vocabulary tree of their features)
 #   --single_camera 0    photos from several cameras or zoom settings
 # Interrupt it at any time (Ctrl-C) and run the same command again: it resumes where it stopped.
 set -euo pipefail
