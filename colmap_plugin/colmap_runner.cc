@@ -109,8 +109,9 @@ Step MatcherStep(const SfmOptions& options, const std::string& matcher, const st
 
 // The tree is built from at most this many of the scene's descriptors (a random subset of whole images,
 // vocab_tree_builder --max_num_images): its k-means costs about descriptors x branching x iterations per level
-// on one core, about a minute for these on the development machine, and words learnt from a few hundred
-// thousand descriptors of a scene describe the rest of it as well.
+// on one core. On the development machine, loaded by other builds, 60,000 descriptors took 32 s and 810,000 had
+// not finished after 14 minutes; words learnt from a few hundred thousand descriptors of a scene describe the
+// rest of it as well.
 constexpr size_t kTreeMaxDescriptors = 250000;
 
 // Visual words of a tree built from `num_descriptors` descriptors: one word per 25 of them, a power of two
