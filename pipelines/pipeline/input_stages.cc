@@ -180,9 +180,6 @@ void Pipeline::RunSfmStage(StageRecord* record) {
                                     << "; at least " << options_.min_registered_images << " are needed");
   record->results["registered"] = JoinStrings(result.registered_images, "\t");
   record->results["dropped"] = JoinStrings(result.dropped_images, "\t");
-  record->results["matcher"] = result.matcher.matcher;
-  record->results["matcher_reason"] = result.matcher.reason;
-  record->results["matched_pairs"] = std::to_string(result.num_matched_pairs);
   record->results["detail"] = std::to_string(registered) + " of " + std::to_string(result.input_images.size()) +
                               " images registered, " + result.matcher.matcher + " matcher (" +
                               result.matcher.reason + "), " + std::to_string(result.num_matched_pairs) + " pairs";

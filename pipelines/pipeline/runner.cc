@@ -246,9 +246,10 @@ PipelineSummary Pipeline::Run() {
   auto needed = [this](double estimate_gb) {
     return options_.min_free_space_gb ? *options_.min_free_space_gb : estimate_gb;
   };
-  // The matcher as it will run: "auto" is exhaustive up to --exhaustive_max_images photos (recorded as "auto",
-  // as before there was a choice above it), and above it the photos themselves (their GPS) decide, so only
-  // the side of the threshold is recorded. A given tree is recorded by its content.
+  // The matcher as it will run: "auto" is exhaustive up to --exhaustive_max_images photos, recorded as plain
+  // "auto" as the records of earlier versions have it (their OUTs do not rerun SfM); above it the photos
+  // themselves (their GPS) decide, so only the side of the threshold is recorded. A given tree is recorded by
+  // its content.
   std::string matcher = options_.matcher, vocab_tree;
   if (matcher == "auto" && static_cast<int>(images_.size()) > options_.exhaustive_max_images) {
     matcher = "auto: spatial or vocab_tree";
