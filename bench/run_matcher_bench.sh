@@ -46,6 +46,7 @@ case " $matchers " in *" exhaustive "*) ;; *) echo "run_matcher_bench: --matcher
 mkdir -p "$work"
 machine="$(machine_description)"
 today="$(date +%Y-%m-%d)"
+load_start="$(cut -d' ' -f1-3 /proc/loadavg)"
 
 scene="$work/scene"
 synth_args=(--scene objects --path hemisphere --views "$views" --width 480 --height 360 --supersample 2
@@ -110,9 +111,10 @@ for m in $matchers; do
   echo "${rows[-1]}"
 done
 
+load_end="$(cut -d' ' -f1-3 /proc/loadavg)"
 section="## Matching: pairs and time per matcher (issue 19)
 
-\`mvs2 sfm\` (colmap 3.8, CPU) on one rendered scene, \`mvs2 synth ${synth_args[*]}\`: $views views of the objects scene on a hemisphere, in golden-angle spiral order (an unordered set: neighbours in file order are not neighbours in space). $features SIFT features per image (\`--SfM.max_num_features\`; the product's default is 8192: fewer keep exhaustive matching of $views views within half an hour here), $threads threads. Ratios are against exhaustive matching in the same run. Matching time includes building the vocabulary tree from the scene's own features (\`colmap vocab_tree_builder\`, \`SfmOptions\` defaults: at most 250,000 descriptors, one word per 25, 50 nearest images per image); SfM time is the whole \`mvs2 sfm\` (features, matching, mapper, undistortion to 240 px). Camera error: the registered cameras' centres against the exact ones after a similarity alignment, mean / max, in % of the cameras' diameter. The GPS row uses the same views written as JPEG (quality 95) with the exact centres as EXIF GPS, 1 scene unit = 10 m (\`bench/scene_tools gps_images\`). Machine: $machine; date $today; command \`bench/run_matcher_bench.sh${docs:+ --docs $docs} --views $views --matchers \"$matchers\"\` (MVS2_THREADS=$threads, MVS2_BENCH_FEATURES=$features).
+\`mvs2 sfm\` (colmap 3.8, CPU) on one rendered scene, \`mvs2 synth ${synth_args[*]}\`: $views views of the objects scene on a hemisphere, in golden-angle spiral order (an unordered set: neighbours in file order are not neighbours in space). $features SIFT features per image (\`--SfM.max_num_features\`; the product's default is 8192: fewer keep exhaustive matching of $views views within half an hour here), $threads threads. Ratios are against exhaustive matching in the same run. Matching time includes building the vocabulary tree from the scene's own features (\`colmap vocab_tree_builder\`, \`SfmOptions\` defaults: at most 250,000 descriptors, one word per 25, 50 nearest images per image); SfM time is the whole \`mvs2 sfm\` (features, matching, mapper, undistortion to 240 px). Camera error: the registered cameras' centres against the exact ones after a similarity alignment, mean / max, in % of the cameras' diameter. The GPS row uses the same views written as JPEG (quality 95) with the exact centres as EXIF GPS, 1 scene unit = 10 m (\`bench/scene_tools gps_images\`). Machine: $machine; date $today; command \`bench/run_matcher_bench.sh${docs:+ --docs $docs} --views $views --matchers \"$matchers\"\` (MVS2_THREADS=$threads, MVS2_BENCH_FEATURES=$features). Load average (1, 5, 15 min) at the start $load_start, at the end $load_end.
 
 | run | matcher used (why) | pairs matched | vs exhaustive | pairs verified | registered | camera error mean / max | matching s | vs exhaustive | SfM s | vs exhaustive |
 |---|---|---|---|---|---|---|---|---|---|---|
