@@ -68,8 +68,9 @@ void QueryDatabase(const std::string& database_path, const std::string& sql, con
 
 size_t QueryCount(const std::string& database_path, const std::string& sql, const std::string& what) {
   size_t count = 0;
-  QueryDatabase(database_path, sql, what,
-                [&](sqlite3_stmt* s) { count = static_cast<size_t>(std::max<sqlite3_int64>(0, sqlite3_column_int64(s, 0))); });
+  QueryDatabase(database_path, sql, what, [&](sqlite3_stmt* s) {
+    count = static_cast<size_t>(std::max<sqlite3_int64>(0, sqlite3_column_int64(s, 0)));
+  });
   return count;
 }
 
@@ -276,7 +277,8 @@ void SfmOptions::Check() const {
   MVS2_CHECK(known_model, "SfmOptions: camera_model '" << camera_model << "' is not a COLMAP camera model");
   MVS2_CHECK(matcher == "auto" || matcher == "exhaustive" || matcher == "sequential" || matcher == "vocab_tree" ||
                  matcher == "spatial",
-             "SfmOptions: matcher must be auto, exhaustive, sequential, vocab_tree or spatial, got '" << matcher << "'");
+             "SfmOptions: matcher must be auto, exhaustive, sequential, vocab_tree or spatial, got '" << matcher
+                                                                                                      << "'");
   MVS2_CHECK(vocab_tree_num_images >= 1, "SfmOptions: vocab_tree_num_images must be at least 1, got "
                                              << vocab_tree_num_images);
   MVS2_CHECK(vocab_tree_path.empty() || fs::is_regular_file(vocab_tree_path),

@@ -1,7 +1,8 @@
 // The sub-quadratic matchers against exhaustive matching, with the real colmap on a rendered scene: the
 // vocabulary tree built from the scene's own features (and reused), and the spatial matcher on photos that
-// carry GPS in their EXIF (colmap_plugin/colmap_runner.h). Small on purpose: 24 views of 320x240 and 512 features each, the auto threshold
-// lowered to 20; docs/BENCHMARKS.md has the 200-view comparison (bench/run_matcher_bench.sh).
+// carry GPS in their EXIF (colmap_plugin/colmap_runner.h). Small on purpose: 24 views of 320x240 and 512
+// features each, the auto threshold lowered to 20; docs/BENCHMARKS.md has the 200-view comparison
+// (bench/run_matcher_bench.sh).
 #include <sys/stat.h>
 
 #include <algorithm>
@@ -122,7 +123,8 @@ TEST_F(MatchingTest, VocabTreeAndSpatialRegisterWhatExhaustiveRegistersWithFewer
   for (const colmap::Image& image : exact.images) {
     const std::string jpeg = gps_images + "/" + fs::path(image.name).stem().string() + ".jpg";
     colmap::WriteImage(jpeg, colmap::ReadImage(images + "/" + image.name));
-    WriteTextFileAtomic(jpeg, colmap::AddExifGps(ReadFile(jpeg), colmap::GpsFromLocal(origin, 10.0 * image.pose.center())));
+    const colmap::GpsPosition gps = colmap::GpsFromLocal(origin, 10.0 * image.pose.center());
+    WriteTextFileAtomic(jpeg, colmap::AddExifGps(ReadFile(jpeg), gps));
   }
   const colmap::SfmResult spatial = colmap::RunSfm(gps_images, *dir_ / "spatial", Options("auto"));
   std::cout << colmap::FormatSfmResult(spatial);

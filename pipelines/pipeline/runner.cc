@@ -89,7 +89,8 @@ void Pipeline::CheckOptions() {
   static const char* const kMatchers[] = {"auto", "exhaustive", "sequential", "vocab_tree", "spatial"};
   MVS2_CHECK(std::find(std::begin(kMatchers), std::end(kMatchers), o.matcher) != std::end(kMatchers),
              "--matcher must be auto, exhaustive, sequential, vocab_tree or spatial, got '" << o.matcher << "'");
-  MVS2_CHECK(o.exhaustive_max_images >= 2, "--exhaustive_max_images must be at least 2, got " << o.exhaustive_max_images);
+  MVS2_CHECK(o.exhaustive_max_images >= 2,
+             "--exhaustive_max_images must be at least 2, got " << o.exhaustive_max_images);
   if (!o.vocab_tree_path.empty()) {
     MVS2_CHECK(fs::is_regular_file(o.vocab_tree_path),
                "--vocab_tree_path " << o.vocab_tree_path << ": the vocabulary tree file does not exist");
