@@ -1,10 +1,8 @@
 // The sub-quadratic matchers against exhaustive matching, with the real colmap on a rendered scene: the
-// vocabulary tree built from the scene's own features (and reused), and the spatial matcher on photos that
+// vocabulary tree built from the scene's own features (pipeline_test checks its reuse), and the spatial matcher on photos that
 // carry GPS in their EXIF (colmap_plugin/colmap_runner.h). Small on purpose: 24 views of 320x240 and 512
 // features each, the auto threshold lowered to 20; docs/BENCHMARKS.md has the 200-view comparison
 // (bench/run_matcher_bench.sh).
-#include <sys/stat.h>
-
 #include <algorithm>
 #include <cstdlib>
 #include <filesystem>
@@ -100,19 +98,6 @@ TEST_F(MatchingTest, VocabTreeAndSpatialRegisterWhatExhaustiveRegistersWithFewer
     EXPECT_EQ(entry.path(), fs::path(tree.vocab_tree_path));
   }
   EXPECT_EQ(files, 1u);
-
-  // A rerun (sfm/ is cleared, the features extracted again) reuses the tree untouched.
-  struct stat before {};
-  ASSERT_EQ(::stat(tree.vocab_tree_path.c_str(), &before), 0);
-  const colmap::SfmResult again = colmap::RunSfm(images, workspace, Options("vocab_tree"));
-  EXPECT_EQ(again.vocab_tree_origin, "reused");
-  EXPECT_EQ(again.vocab_tree_path, tree.vocab_tree_path);
-  EXPECT_EQ(again.timings[1].step, "vocab_tree_matcher");
-  struct stat after {};
-  ASSERT_EQ(::stat(again.vocab_tree_path.c_str(), &after), 0);
-  EXPECT_EQ(after.st_ino, before.st_ino);
-  EXPECT_EQ(after.st_mtim.tv_nsec, before.st_mtim.tv_nsec);
-  EXPECT_EQ(after.st_mtim.tv_sec, before.st_mtim.tv_sec);
 
   // The same photos as JPEG with GPS in their EXIF: the exact camera centres, 1 scene unit = 10 m, east north
   // up = x y z. auto picks the spatial matcher.

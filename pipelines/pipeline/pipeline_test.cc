@@ -444,7 +444,9 @@ TEST_F(PipelineTest, TheMatcherIsSaidAndRecordedAndAnotherOneRerunsSfm) {
   EXPECT_NE(tree.output.find("vocab_tree matcher (auto: 12 images, more than 8)"), std::string::npos) << tree.output;
   EXPECT_NE(tree.output.find("(built)"), std::string::npos) << tree.output;
   ASSERT_TRUE(fs::is_directory(out + "/.mvs2/vocab_tree"));
-  EXPECT_EQ(CountFiles(out + "/.mvs2/vocab_tree", ".bin"), 1);
+  ASSERT_EQ(CountFiles(out + "/.mvs2/vocab_tree", ".bin"), 1);
+  const fs::path tree_file = fs::directory_iterator(out + "/.mvs2/vocab_tree")->path();
+  const fs::file_time_type built_at = fs::last_write_time(tree_file);
   EXPECT_NE(ReadFile(out + "/.mvs2/sfm.done").find("option.matcher=auto: spatial or vocab_tree"), std::string::npos);
 
   // A threshold on the same side changes nothing; exhaustive runs SfM again.
@@ -460,6 +462,9 @@ TEST_F(PipelineTest, TheMatcherIsSaidAndRecordedAndAnotherOneRerunsSfm) {
   ASSERT_EQ(again.exit_code, 0) << again.output;
   EXPECT_NE(again.output.find("vocab_tree matcher (asked for)"), std::string::npos) << again.output;
   EXPECT_NE(again.output.find("(reused)"), std::string::npos) << again.output;
+  EXPECT_NE(again.output.find(tree_file.string()), std::string::npos) << again.output;
+  EXPECT_EQ(fs::last_write_time(tree_file), built_at);  // not written again
+  EXPECT_EQ(CountFiles(out + "/.mvs2/vocab_tree", ".bin"), 1);
 
   ExpectOneLineError(Pipeline(images, out, "--matcher vocab"),
                      "--matcher must be auto, exhaustive, sequential, vocab_tree or spatial, got 'vocab'");
