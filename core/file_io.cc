@@ -99,11 +99,30 @@ void CommitTemporary(const std::string& tmp, const std::string& path) {
 
 }  // namespace
 
+namespace {
+
+// This machine's name as temporaries carry it: processes of several machines write into one shared folder (the
+// chunks of a Slurm job array), where a pid alone names no process. '-' and '/' are kept out of it.
+const std::string& HostTag() {
+  static const std::string tag = [] {
+    char host[256] = {};
+    if (::gethostname(host, sizeof(host) - 1) != 0 || host[0] == '\0') return std::string("localhost");
+    std::string name(host);
+    for (char& c : name) {
+      if (c == '-' || c == '/' || c == '@') c = '_';
+    }
+    return name;
+  }();
+  return tag;
+}
+
+}  // namespace
+
 std::string TemporaryPathFor(const std::string& path) {
   static std::atomic<unsigned> counter{0};
   const fs::path target(path);
   std::ostringstream name;
-  name << "." << target.stem().string() << ".tmp-" << ::getpid() << "-" << counter++
+  name << "." << target.stem().string() << ".tmp-" << ::getpid() << "@" << HostTag() << "-" << counter++
        << target.extension().string();
   return (target.parent_path() / name.str()).string();
 }
@@ -233,11 +252,14 @@ size_t RemoveStaleTemporaries(const std::string& dir) {
   for (auto it = fs::recursive_directory_iterator(dir, fs::directory_options::skip_permission_denied, ec);
        !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
     if (!it->is_regular_file(ec)) continue;
-    // ".STEM.tmp-PID-N.EXT", as TemporaryPathFor names them.
+    // ".STEM.tmp-PID@HOST-N.EXT", as TemporaryPathFor names them (".STEM.tmp-PID-N.EXT" before hosts were named).
     const std::string name = it->path().filename().string();
     const size_t at = name.find(".tmp-");
     if (name.empty() || name[0] != '.' || at == std::string::npos) continue;
-    const long pid = std::strtol(name.c_str() + at + 5, nullptr, 10);
+    char* end = nullptr;
+    const long pid = std::strtol(name.c_str() + at + 5, &end, 10);
+    // ".tmp-PID@HOST-N": another machine's writer may be running; only this machine's pids can be checked.
+    if (*end == '@' && std::string(end + 1).rfind(HostTag() + "-", 0) != 0) continue;
     if (pid <= 0 || pid == ::getpid()) continue;
     if (::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM) continue;  // its writer is still running
     std::error_code remove_ec;

@@ -53,8 +53,9 @@ class AtomicFileSet {
 // rename fails.
 bool RecoverFileSet(const std::string& journal_path);
 
-// Removes the temporary files (TemporaryPathFor's names) under `dir` left by writers that are no longer
-// running (killed mid-write); returns how many.
+// Removes the temporary files (TemporaryPathFor's names) under `dir` left by writers of this machine that are no
+// longer running (killed mid-write); returns how many. Those of other machines are left alone: their pids cannot
+// be checked from here.
 size_t RemoveStaleTemporaries(const std::string& dir);
 
 // Reads a whole file; throws naming the file when it cannot be opened or read.
@@ -66,7 +67,8 @@ void CreateDirectories(const std::string& path);
 // The folder of the running executable (from /proc/self/exe); empty when it cannot be read.
 std::string ExecutableDir();
 
-// The temporary name used for `path`: same folder, ".NAME.tmp-PID-N.EXT".
+// The temporary name used for `path`: same folder, ".NAME.tmp-PID@HOST-N.EXT" (HOST: gethostname, '-' as '_'),
+// unique across the machines that share a folder.
 std::string TemporaryPathFor(const std::string& path);
 
 // A new, empty folder $TMPDIR/mvs2-NAME-XXXXXX of this process's own (mkdtemp); throws naming it on failure.

@@ -212,7 +212,15 @@ TEST(AtomicFileSet, StaleTemporariesOfDeadWritersAreRemoved) {
   WriteTextFileAtomic(dir / (".mine.tmp-" + alive + "-0.bin"), "x");  // this process's: in flight
   WriteTextFileAtomic(dir / ".hidden.txt", "x");                     // not a temporary
   WriteTextFileAtomic(dir / "map.tmp-5-0.bin", "x");                  // not hidden: not ours
-  EXPECT_EQ(RemoveStaleTemporaries(dir.path()), 2u);
+  // This machine's name, as TemporaryPathFor writes it: a dead pid here is stale, on another machine it may run.
+  const std::string own = fs::path(TemporaryPathFor(dir / "x.bin")).filename().string();
+  ASSERT_EQ(own.find(".x.tmp-" + alive + "@"), 0u) << own;
+  const std::string host = own.substr(own.find('@') + 1, own.rfind('-') - own.find('@') - 1);
+  WriteTextFileAtomic(dir / (".here.tmp-" + dead + "@" + host + "-4.bin"), "x");
+  WriteTextFileAtomic(dir / (".there.tmp-" + dead + "@" + host + "x-4.bin"), "x");
+  EXPECT_EQ(RemoveStaleTemporaries(dir.path()), 3u);
+  EXPECT_FALSE(fs::exists(dir / (".here.tmp-" + dead + "@" + host + "-4.bin")));
+  EXPECT_TRUE(fs::exists(dir / (".there.tmp-" + dead + "@" + host + "x-4.bin")));
   EXPECT_FALSE(fs::exists(dir / ("sub/.fused.tmp-" + dead + "-3.ply")));
   EXPECT_FALSE(fs::exists(dir / (".map.tmp-" + dead + "-0.bin")));
   EXPECT_TRUE(fs::exists(dir / (".mine.tmp-" + alive + "-0.bin")));

@@ -155,6 +155,10 @@ int RunPatchMatchStereoCommand(int argc, char** argv) {
      "self-supervised fine-tuning steps on the scene first (0 = none)")
     ("mask_path", po::value(&options.mask_path),
      "masks MASK_PATH/NAME.png of the workspace images (zero = no depth), as --StereoFusion.mask_path")
+    ("image_list", po::value(&options.image_list),
+     "a chunk: compute only the references named in this file (one per line); chunks may run at once")
+    ("image_range", po::value(&options.image_range),
+     "a chunk: compute only references A..B-1 (A:B, 0-based, in stereo/fusion.cfg's order)")
     ("overwrite", po::bool_switch(&options.overwrite), "recompute maps that already exist")
     ("help,h", "print this help");
   // clang-format on
@@ -193,7 +197,11 @@ int RunPatchMatchStereoCommand(int argc, char** argv) {
   }
 
   const PatchMatchStereoSummary summary = RunPatchMatchStereo(options);
-  std::cout << "patch_match_stereo: " << summary.num_images << " images (" << summary.num_resumed << " resumed, "
+  std::cout << "patch_match_stereo: " << summary.num_images << " images";
+  if (summary.num_images != summary.num_workspace_references) {
+    std::cout << " of " << summary.num_workspace_references;
+  }
+  std::cout << " (" << summary.num_resumed << " resumed, "
             << summary.skipped.size() << " skipped) in " << Progress::FormatDuration(summary.seconds)
             << ", peak memory " << summary.peak_memory_gb << " GB -> " << options.workspace_path << "/stereo"
             << std::endl;

@@ -69,6 +69,27 @@ std::string FormatNumber(double value) {
 
 }  // namespace
 
+std::pair<int, int> ParseImageRange(const std::string& text) {
+  const size_t colon = text.find(':');
+  int first = -1, last = -1;
+  bool ok = colon != std::string::npos;
+  if (ok) {
+    try {
+      size_t used_a = 0, used_b = 0;
+      const std::string a = text.substr(0, colon), b = text.substr(colon + 1);
+      first = std::stoi(a, &used_a);
+      last = std::stoi(b, &used_b);
+      ok = used_a == a.size() && used_b == b.size() && !a.empty() && !b.empty();
+    } catch (const std::exception&) {
+      ok = false;
+    }
+  }
+  MVS2_CHECK(ok && first >= 0 && first < last,
+             "patch_match_stereo: --image_range must be A:B with 0 <= A < B (references A to B-1), got '" << text
+                                                                                                         << "'");
+  return {first, last};
+}
+
 void PatchMatchStereoOptions::Check() const {
   MVS2_CHECK(!workspace_path.empty(), "patch_match_stereo: --workspace_path is required");
   MVS2_CHECK(Lower(workspace_format) == "colmap",
@@ -84,6 +105,9 @@ void PatchMatchStereoOptions::Check() const {
              "patch_match_stereo: --num_threads must be -1 (all cores) or at least 1, got " << num_threads);
   MVS2_CHECK(!memory_budget_gb || std::isfinite(*memory_budget_gb),
              "patch_match_stereo: --memory_budget_gb must be a number, got " << *memory_budget_gb);
+  MVS2_CHECK(image_list.empty() || image_range.empty(),
+             "patch_match_stereo: give --image_list or --image_range, not both");
+  if (!image_range.empty()) ParseImageRange(image_range);
   const ColmapPatchMatchOptions& c = colmap;
   if (c.gpu_index) ParseGpuIndices(*c.gpu_index);
   if (c.depth_min || c.depth_max) {
@@ -277,7 +301,7 @@ void WriteMap(const std::string& path, const NormalMap& map) {
 // reuses the checkpoint instead of adapting again.
 std::string AdaptToScene(const std::string& ws, const std::string& weights, const ViewSet& views,
                          const PatchMatchStereoOptions& options, const PatchMatchStereoSettings& resolved,
-                         double* seconds, std::ostream* log) {
+                         bool chunked, double* seconds, std::ostream* log) {
   const fs::path adapted = fs::path(ws) / "stereo" / "mvs2_adapted.pt";
   const fs::path record = fs::path(ws) / "stereo" / "mvs2_adapted.txt";
   network::AdaptationOptions adapt;
@@ -295,6 +319,11 @@ std::string AdaptToScene(const std::string& ws, const std::string& weights, cons
     if (log != nullptr) *log << "patch_match_stereo: reusing the adapted weights " << adapted.string() << std::endl;
     return adapted.string();
   }
+  // Concurrent chunks would each adapt and overwrite one another's checkpoint: a chunk only reuses one.
+  MVS2_CHECK(!chunked, adapted.string() << ": no adapted weights from these settings, and a chunk (--image_list, "
+                                           "--image_range) does not adapt (concurrent chunks would each adapt): run "
+                                           "--adapt_iters " << options.adapt_iters
+                                        << " once on the whole workspace first, or the chunks without it");
   fs::remove(record);
   const std::vector<View>& adapt_views = views.views();
   std::vector<RgbImage> images;
@@ -457,14 +486,83 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
   }
   for (const std::string& s : summary.skipped) std::cout << "patch_match_stereo: skipped " << s << std::endl;
   MVS2_CHECK(!references.empty(), ws << ": no image has a neighbour view to match against");
+  // fusion.cfg lists every reference of the workspace, whichever chunk this run computes.
+  std::vector<std::string> all_reference_names;
+  std::vector<bool> is_reference(views.size(), false);
+  for (const int v : references) {
+    all_reference_names.push_back(views[v].name);
+    is_reference[v] = true;
+  }
+  summary.num_workspace_references = static_cast<int>(references.size());
+
+  // A chunk: only its references are computed (their sources are read, never written).
+  const bool chunked = !options.image_list.empty() || !options.image_range.empty();
+  std::vector<bool> in_chunk(views.size(), !chunked);
+  if (chunked) {
+    std::vector<int> chunk;
+    if (!options.image_range.empty()) {
+      const auto [first, last] = ParseImageRange(options.image_range);
+      MVS2_CHECK(first < static_cast<int>(references.size()),
+                 "patch_match_stereo: --image_range " << options.image_range << " starts past the last of the "
+                                                      << references.size() << " references of " << ws);
+      chunk.assign(references.begin() + first,
+                   references.begin() + std::min(last, static_cast<int>(references.size())));
+    } else {
+      MVS2_CHECK(fs::is_regular_file(options.image_list), options.image_list << ": the --image_list file does not exist");
+      std::istringstream lines(ReadFile(options.image_list));
+      std::string line;
+      int line_number = 0;
+      std::vector<bool> listed(views.size(), false);
+      while (std::getline(lines, line)) {
+        ++line_number;
+        line.erase(line.find_last_not_of(" \t\r") + 1);
+        line.erase(0, line.find_first_not_of(" \t"));
+        if (line.empty() || line[0] == '#') continue;
+        const int model_image = model.FindImageByName(line);
+        MVS2_CHECK(model_image >= 0, options.image_list << ":" << line_number << ": image '" << line
+                                                        << "' is not in the sparse model of " << ws);
+        const auto it = std::find(model_index.begin(), model_index.end(), model_image);
+        const int v = it == model_index.end() ? -1 : static_cast<int>(it - model_index.begin());
+        if (v < 0 || std::find(references.begin(), references.end(), v) == references.end()) {
+          std::cout << "patch_match_stereo: " << options.image_list << ":" << line_number << ": '" << line
+                    << "' is skipped (above), nothing to compute for it" << std::endl;
+          continue;
+        }
+        listed[v] = true;
+      }
+      for (const int v : references)
+        if (listed[v]) chunk.push_back(v);
+      MVS2_CHECK(!chunk.empty(), options.image_list << ": lists no reference image of " << ws);
+    }
+    for (const int v : chunk) in_chunk[v] = true;
+    if (log != nullptr) {
+      *log << "patch_match_stereo: chunk of " << chunk.size() << " of the " << references.size() << " references ("
+           << views[chunk.front()].name << " ... " << views[chunk.back()].name << ")" << std::endl;
+    }
+    references = chunk;
+  }
+  // Images whose keys are needed: the references computed, and their sources that are references themselves
+  // (the geometric key of a reference holds its sources' photometric keys).
+  std::vector<int> keyed = references;
+  {
+    std::vector<bool> seen(views.size(), false);
+    for (const int v : references) seen[v] = true;
+    for (const int v : references) {
+      for (const int n : views[v].neighbors) {
+        if (seen[n] || !is_reference[n]) continue;
+        seen[n] = true;
+        keyed.push_back(n);
+      }
+    }
+  }
 
   const bool write_graph = colmap_options.write_consistency_graph && options.geom_consistency;
 
-  // Masks, checked before the network starts.
+  // Masks, checked before the network starts (of the chunk's sources too: their keys hold their masks).
   std::vector<std::string> mask_paths(views.size());
   if (!options.mask_path.empty()) {
     MVS2_CHECK(fs::is_directory(options.mask_path), options.mask_path << ": the --mask_path folder does not exist");
-    for (const int v : references) {
+    for (const int v : keyed) {
       const std::string path = (fs::path(options.mask_path) / (views[v].name + ".png")).string();
       if (fs::is_regular_file(path)) {
         mask_paths[v] = path;
@@ -473,7 +571,9 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
       MVS2_CHECK(colmap_options.allow_missing_files,
                  path << ": mask file missing for image '" << views[v].name
                       << "' (--mask_path; --PatchMatchStereo.allow_missing_files 1 leaves such images unmasked)");
-      warn(views[v].name + ": no mask " + path + ", left unmasked (--PatchMatchStereo.allow_missing_files)");
+      if (in_chunk[v]) {
+        warn(views[v].name + ": no mask " + path + ", left unmasked (--PatchMatchStereo.allow_missing_files)");
+      }
     }
   }
 
@@ -483,7 +583,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
               << options.num_views << "|adapt " << options.adapt_iters << " seed "
               << (settings.adapt_seed ? std::to_string(*settings.adapt_seed) : "default");
   std::vector<std::string> raw_keys(views.size());
-  for (const int v : references) {
+  for (const int v : keyed) {
     std::vector<std::string> sources;
     for (const int n : views[v].neighbors) sources.push_back(views[n].name);
     raw_keys[v] = RawKey(views[v], sources, network_key.str(),
@@ -519,6 +619,25 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
   }
   summary.num_images = static_cast<int>(references.size());
   summary.num_stale = stale;
+  if (chunked && !geometric_todo.empty()) {
+    // The geometric pass reads the sources' photometric maps; a chunk never computes those of sources outside
+    // it (another chunk owns them), so they must be there already, from the same inputs.
+    std::vector<std::string> missing;
+    std::vector<bool> checked(views.size(), false);
+    for (const int v : geometric_todo) {
+      for (const int n : views[v].neighbors) {
+        if (in_chunk[n] || !is_reference[n] || checked[n]) continue;
+        checked[n] = true;
+        const bool there = AllExist(RawMapPaths(ws, views[n].name)) &&
+                           ReadMapRecord(RecordPath(ws, views[n].name)).raw == raw_keys[n];
+        if (!there) missing.push_back(views[n].name);
+      }
+    }
+    MVS2_CHECK(missing.empty(),
+               ws << ": the geometric pass of this chunk needs the photometric maps of " << missing.size()
+                  << " source images outside it, made from the same inputs (first: '" << missing.front()
+                  << "'); run every chunk with --PatchMatchStereo.geom_consistency false first");
+  }
   if (summary.num_resumed > 0 && log != nullptr) {
     *log << "patch_match_stereo: " << summary.num_resumed << " of " << references.size()
          << " images already have all their maps from the same inputs and options (resumed; --overwrite recomputes "
@@ -540,7 +659,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
     network::SceneInferenceOptions inference_options;
     inference_options.checkpoint_path =
         options.adapt_iters > 0 && !raw_todo.empty()
-            ? AdaptToScene(ws, weights, views, options, settings, &summary.adapt_seconds, log)
+            ? AdaptToScene(ws, weights, views, options, settings, chunked, &summary.adapt_seconds, log)
             : weights;
     inference_options.device = settings.device;
     inference_options.num_threads = options.num_threads;
@@ -624,9 +743,8 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
     }
   }
 
-  std::vector<std::string> names;
-  for (const int v : references) names.push_back(views[v].name);
-  colmap::WriteFusionConfig((fs::path(ws) / "stereo" / "fusion.cfg").string(), names);
+  // Every chunk writes the same file (atomically), so concurrent chunks leave the whole workspace's list.
+  colmap::WriteFusionConfig((fs::path(ws) / "stereo" / "fusion.cfg").string(), all_reference_names);
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   summary.peak_memory_gb = PeakRssGb();
   return summary;

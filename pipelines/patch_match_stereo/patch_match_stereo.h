@@ -25,6 +25,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "network/network_options.h"
@@ -107,6 +108,16 @@ struct PatchMatchStereoOptions {
   std::string mask_path;
   // COLMAP's own options, as given.
   ColmapPatchMatchOptions colmap;
+  // A chunk of the references (docs/PATCH_MATCH_STEREO.md, "Chunks"): only these references' maps are computed
+  // and written, the rest of the workspace is read as needed; at most one of the two. `image_list`: a file with
+  // one image name per line (blank lines and lines starting with '#' skipped). `image_range` "A:B": the
+  // references A..B-1 (0-based) in the order of stereo/fusion.cfg (the model's file order, images without a
+  // neighbour left out); B past the end means up to the last. Chunks never write another chunk's files, so they
+  // may run at once on a shared filesystem. The geometric pass of a chunk reads its sources' photometric maps:
+  // those of sources outside the chunk must already be there (run every chunk with geom_consistency false
+  // first, as COLMAP's run-colmap-geometric.sh runs its two passes), else the run stops naming them.
+  std::string image_list;
+  std::string image_range;
   // Recompute every map even when it exists.
   bool overwrite = false;
   // Progress lines to stdout.
@@ -132,7 +143,8 @@ struct PatchMatchStereoSettings {
 PatchMatchStereoSettings ResolvePatchMatchStereoOptions(const PatchMatchStereoOptions& options);
 
 struct PatchMatchStereoSummary {
-  int num_images = 0;                 // references processed (including resumed ones)
+  int num_images = 0;                 // references processed (including resumed ones); of the chunk, if one
+  int num_workspace_references = 0;   // references of the whole workspace (what stereo/fusion.cfg lists)
   int num_resumed = 0;                // references whose maps already existed, from the same inputs and options
   int num_stale = 0;                  // references whose maps existed but came from other inputs or options
   std::vector<std::string> skipped;   // "NAME: reason" (no neighbours, missing image file, ...)
@@ -144,5 +156,8 @@ struct PatchMatchStereoSummary {
 };
 
 PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& options);
+
+// "A:B" of --image_range into [A, B); throws naming the text unless 0 <= A < B.
+std::pair<int, int> ParseImageRange(const std::string& text);
 
 }  // namespace mvs2

@@ -659,6 +659,74 @@ void ExpectEveryMap(const std::string& ws, int width) {
   }
 }
 
+// Every file under WORKSPACE/stereo (relative path -> bytes), temporaries included: a chunked run must leave
+// exactly the files, and the bytes, of one process.
+std::map<std::string, std::string> StereoFiles(const std::string& ws) {
+  std::map<std::string, std::string> files;
+  for (const auto& entry : fs::recursive_directory_iterator(ws + "/stereo")) {
+    if (entry.is_regular_file()) files[fs::relative(entry.path(), ws).string()] = ReadFile(entry.path().string());
+  }
+  return files;
+}
+
+TEST_F(PatchMatchStereoTest, ChunksRunningAtOnceEqualOneProcess) {
+  const std::string whole = MakeWorkspace("chunks_whole");
+  ASSERT_EQ(RunPatchMatchStereo(Options(whole)).num_images, 6);
+
+  // The real command, two chunks at once per pass, as a job array on a shared filesystem runs them: the
+  // photometric pass of every chunk, then the geometric one. One chunk by range, the other by list.
+  const std::string ws = MakeWorkspace("chunks");
+  const std::vector<std::string> names = colmap::ReadFusionConfig(whole + "/stereo/fusion.cfg");
+  ASSERT_EQ(names.size(), 6u);
+  WriteTextFileAtomic(ws + "/chunk1.txt", "# second chunk\n" + names[4] + "\n\n" + names[3] + "\n" + names[5] + "\n");
+  const std::string command = test::BuildPath("pipelines/mvs2") + " patch_match_stereo --workspace_path " + ws +
+                              " --weights " + Checkpoint() + " --num_views 2 --num_threads 1";
+  const auto both_chunks = [&](const std::string& pass) {
+    return test::RunCommand("(" + command + pass + " --image_range 0:3 > " + ws + "/a.log 2>&1; echo $? > " + ws +
+                            "/a.rc) & (" + command + pass + " --image_list " + ws + "/chunk1.txt > " + ws +
+                            "/b.log 2>&1; echo $? > " + ws + "/b.rc) & wait; cat " + ws + "/a.log " + ws +
+                            "/b.log; test \"$(cat " + ws + "/a.rc)$(cat " + ws + "/b.rc)\" = 00");
+  };
+  // The geometric pass of a chunk before the other chunk's photometric maps exist: one line naming the need.
+  const auto early =
+      test::RunCommand(command + " --image_range 0:3 --PatchMatchStereo.geom_consistency true 2>&1");
+  EXPECT_NE(early.exit_code, 0) << early.output;
+  EXPECT_THAT(early.output, ::testing::HasSubstr("needs the photometric maps of"));
+  EXPECT_THAT(early.output, ::testing::HasSubstr("--PatchMatchStereo.geom_consistency false first"));
+
+  const auto photometric = both_chunks(" --PatchMatchStereo.geom_consistency false");
+  ASSERT_EQ(photometric.exit_code, 0) << photometric.output;
+  EXPECT_THAT(photometric.output, ::testing::HasSubstr("patch_match_stereo: 3 images of 6 ("));
+  std::map<std::string, fs::file_time_type> photometric_times;
+  for (const std::string& name : names) {
+    const std::string path = colmap::MapPath(ws, name, colmap::MapKind::kDepth, "photometric");
+    photometric_times[path] = fs::last_write_time(path);
+  }
+  const auto geometric = both_chunks("");
+  ASSERT_EQ(geometric.exit_code, 0) << geometric.output;
+  // The second pass kept every photometric map (each chunk resumes its own, and never writes another's).
+  for (const auto& [path, time] : photometric_times) EXPECT_EQ(fs::last_write_time(path), time) << path;
+
+  const std::map<std::string, std::string> expected = StereoFiles(whole), got = StereoFiles(ws);
+  std::vector<std::string> expected_names, got_names;
+  for (const auto& [name, bytes] : expected) expected_names.push_back(name);
+  for (const auto& [name, bytes] : got) got_names.push_back(name);
+  ASSERT_EQ(got_names, expected_names);
+  for (const auto& [name, bytes] : expected) EXPECT_TRUE(got.at(name) == bytes) << name << " differs";
+
+  // A chunk of nothing, a bad range and an unknown name: one line each, naming the problem.
+  const auto past = test::RunCommand(command + " --image_range 6:9 2>&1");
+  EXPECT_NE(past.exit_code, 0);
+  EXPECT_THAT(past.output, ::testing::HasSubstr("starts past the last of the 6 references"));
+  const auto bad = test::RunCommand(command + " --image_range 3:3 2>&1");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_THAT(bad.output, ::testing::HasSubstr("--image_range must be A:B with 0 <= A < B"));
+  WriteTextFileAtomic(ws + "/unknown.txt", names[0] + "\nno_such.png\n");
+  const auto unknown = test::RunCommand(command + " --image_list " + ws + "/unknown.txt 2>&1");
+  EXPECT_NE(unknown.exit_code, 0);
+  EXPECT_THAT(unknown.output, ::testing::HasSubstr(ws + "/unknown.txt:2: image 'no_such.png' is not in the sparse model"));
+}
+
 TEST_F(PatchMatchStereoTest, UndistortersScriptRunsWithMvs2) {
   // A workspace exactly as colmap image_undistorter leaves it, its script included.
   const std::string ws = dir_->path() + "/undistorted";
