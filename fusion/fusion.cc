@@ -31,6 +31,13 @@ void FusionOptions::Check() const {
   MVS2_CHECK(skip_flat_std >= 0, "fusion option skip_flat_std must not be negative, got " << skip_flat_std);
   MVS2_CHECK_GE(cache_size, 0, "fusion option cache_size");
   MVS2_CHECK_GE(rows_per_block, 1, "fusion option rows_per_block");
+  if (tile.active) {
+    MVS2_CHECK((tile.core_min.array() < tile.core_max.array()).all(),
+               "fusion tile: empty core [" << tile.core_min.transpose() << "] - [" << tile.core_max.transpose() << "]");
+    MVS2_CHECK((tile.region_min.array() <= tile.core_min.array()).all() &&
+                   (tile.region_max.array() >= tile.core_max.array()).all(),
+               "fusion tile: the region does not contain the core");
+  }
 }
 
 namespace {
@@ -81,6 +88,8 @@ struct LoadedView {
   bool has_normals = false;
   Eigen::Matrix3d R;  // world to camera
   Eigen::Vector3d t;
+  Eigen::Matrix3d R_inverse;  // camera to world: x = R_inverse x_cam + center
+  Eigen::Vector3d center;
   int width = 0;
   int height = 0;
   double fx = 1, fy = 1, cx = 0, cy = 0;
@@ -210,6 +219,8 @@ std::unique_ptr<LoadedView> Prepare(const View& view, ViewMaps maps, const Fusio
   loaded->cy = camera.cy();
   loaded->R = view.pose.R();
   loaded->t = view.pose.t;
+  loaded->R_inverse = loaded->R.transpose();
+  loaded->center = -(loaded->R_inverse * loaded->t);
   return loaded;
 }
 
@@ -326,6 +337,7 @@ struct Candidate {
   int first_member = 0;  // range in the row's member list
   int num_members = 0;
   int required = 0;     // agreeing views it needs, the reference included (RequiredViews)
+  bool own = true;      // its reference pixel lies in the tile's core (always, untiled): output, not only consumed
   Eigen::Vector3f xyz;  // world frame
   Eigen::Vector3f normal;
   Rgb8 rgb;
@@ -450,11 +462,16 @@ void CheckRow(int row, const std::vector<const LoadedView*>& loaded, const std::
   const size_t num_slots = loaded.size();
 
   RowScratch& w = *scratch;
+  const FusionTile& tile = options.tile;
+  const auto world_point = [&](int ref_pixel) {
+    return Eigen::Vector3d(ref.R_inverse * ref.PointAt(ref_pixel, ref.at(ref_pixel).depth) + ref.center);
+  };
   w.cols.clear();
   for (int col = 0; col < ref.width; ++col) {
     const int ref_pixel = row * ref.width + col;
     if (!(ref.at(ref_pixel).depth > 0)) continue;
     ++out->num_valid;
+    if (tile.active && !tile.InRegion(world_point(ref_pixel))) continue;  // another tile's, beyond the overlap
     if (!ref_consumed.test(ref_pixel)) w.cols.push_back(col);
   }
   const size_t n = w.cols.size();
@@ -531,6 +548,7 @@ void CheckRow(int row, const std::vector<const LoadedView*>& loaded, const std::
     Candidate candidate;
     candidate.col = w.cols[a];
     candidate.required = required;
+    candidate.own = !tile.active || tile.InCore(world_point(row * ref.width + w.cols[a]));
     candidate.first_member = static_cast<int>(out->members.size());
     candidate.num_members = w.num_members[a];
     out->members.insert(out->members.end(), w.members.begin() + a * num_slots,
@@ -546,7 +564,7 @@ void CommitBlock(size_t view_index, int row0, std::vector<RowCandidates>& rows, 
                  const std::vector<int>& needed, const std::vector<const LoadedView*>& loaded,
                  const std::vector<ConsumedMask*>& consumed,
                  const FusionOptions& options, std::vector<uint32_t>* point_views, PointCloud* cloud,
-                 FusionStats* stats) {
+                 std::vector<uint64_t>* keys, FusionStats* stats) {
   const LoadedView& ref = *loaded[0];
   for (int k = 0; k < num_rows; ++k) {
     stats->num_valid_pixels += rows[k].num_valid;
@@ -583,19 +601,54 @@ void CommitBlock(size_t view_index, int row0, std::vector<RowCandidates>& rows, 
       }
       consumed[0]->set(static_cast<size_t>(row) * ref.width + candidate.col);
       stats->num_fused_pixels += count;
+      if (!candidate.own) {  // the overlap of a tile: its pixels are taken, the point is another tile's
+        ++stats->num_overlap_points;
+        continue;
+      }
       if (!options.bounding_box.isEmpty() && !options.bounding_box.contains(candidate.xyz.cast<double>())) {
         continue;
       }
       std::sort(point_views->begin(), point_views->end());
       cloud->Add(candidate.xyz, candidate.normal, candidate.rgb, point_views->data(), point_views->size());
+      if (keys != nullptr) {
+        keys->push_back((static_cast<uint64_t>(view_index) << 32) |
+                        static_cast<uint64_t>(static_cast<size_t>(row) * ref.width + candidate.col));
+      }
     }
   }
+}
+
+// Whether any point of the box [lo, hi] (infinite bounds allowed) can be in front of the view's camera and
+// inside its image, one pixel of margin around it: false only when the box lies wholly outside one of the
+// frustum's planes (conservative, never false for a box the view sees).
+bool MaySeeBox(const View& view, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
+  const Camera& camera = view.camera;
+  const double fx = camera.fx(), fy = camera.fy(), cx = camera.cx(), cy = camera.cy();
+  const double width = camera.width() + 1.0, height = camera.height() + 1.0;
+  // Camera-frame half-spaces n . x >= 0: in front, and u = fx x / z + cx in [-1, width], v likewise.
+  const Eigen::Vector3d planes[5] = {{0, 0, 1},
+                                     {fx, 0, cx + 1.0},
+                                     {-fx, 0, width - cx},
+                                     {0, fy, cy + 1.0},
+                                     {0, -fy, height - cy}};
+  const Eigen::Matrix3d R = view.pose.R();
+  for (const Eigen::Vector3d& n : planes) {
+    // n . (R x + t) = (R^T n) . x + n . t, at its largest over the box.
+    const Eigen::Vector3d a = R.transpose() * n;
+    double largest = n.dot(view.pose.t);
+    for (int k = 0; k < 3; ++k) {
+      if (a[k] > 0) largest += a[k] * hi[k];
+      if (a[k] < 0) largest += a[k] * lo[k];
+    }
+    if (largest < 0) return false;
+  }
+  return true;
 }
 
 }  // namespace
 
 PointCloud FuseDepthMaps(const ViewSet& views, const MapLoader& loader, const FusionOptions& options,
-                         FusionStats* stats_out) {
+                         FusionStats* stats_out, std::vector<uint64_t>* keys) {
   options.Check();
   const auto start = std::chrono::steady_clock::now();
   FusionStats stats;
@@ -649,7 +702,15 @@ PointCloud FuseDepthMaps(const ViewSet& views, const MapLoader& loader, const Fu
   std::vector<uint32_t> point_views;
   Progress progress("fusion", views.size());
 
+  if (keys != nullptr) keys->clear();
   for (size_t i = 0; i < views.size(); ++i) {
+    if (options.tile.active && !MaySeeBox(views[i], options.tile.region_min, options.tile.region_max)) {
+      // None of its pixels can lie in the tile's region: not a reference here (its maps may still be loaded as
+      // another view's neighbour).
+      ++stats.num_views_outside_tile;
+      progress.Step(views[i].name + " (outside the tile)");
+      continue;
+    }
     std::vector<int> needed = {static_cast<int>(i)};
     needed.insert(needed.end(), neighbor_lists[i].begin(), neighbor_lists[i].end());
     auto phase_start = std::chrono::steady_clock::now();
@@ -687,7 +748,7 @@ PointCloud FuseDepthMaps(const ViewSet& views, const MapLoader& loader, const Fu
       if (b + 1 < num_blocks) start_checks(b + 1);
       try {
         CommitBlock(i, b * rows_per_block, rows[b % 2], block_rows(b), needed, loaded, consumed, options,
-                    &point_views, &cloud, &stats);
+                    &point_views, &cloud, keys, &stats);
       } catch (...) {
         try {
           pool.Wait();  // the checks in flight read this view's state

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
@@ -19,6 +20,28 @@
 
 namespace mvs2 {
 namespace fusion {
+
+// One tile of a partition of space (tiled fusion, pipelines/stereo_fusion "--tile"). A point belongs to the tile
+// whose core holds the world point of its reference pixel (the pixel whose check made it), so every point of the
+// one-process fusion belongs to exactly one tile. A tile fuses, in the one-process order, the reference pixels
+// whose world point lies in its region (the core grown by an overlap): those in the core are output, those in the
+// overlap only consume their pixels as they would in the one process, so that the core's pixels find the same
+// pixels taken. Reference pixels outside the region are skipped, and views that cannot see the region are never
+// loaded, so the tile's memory follows the views that see it, not the scene.
+struct FusionTile {
+  bool active = false;
+  // Half-open per axis, [core_min, core_max): the faces of the outer tiles are at infinity.
+  Eigen::Vector3d core_min = Eigen::Vector3d::Zero(), core_max = Eigen::Vector3d::Zero();
+  // Closed; contains the core.
+  Eigen::Vector3d region_min = Eigen::Vector3d::Zero(), region_max = Eigen::Vector3d::Zero();
+
+  bool InCore(const Eigen::Vector3d& p) const {
+    return (p.array() >= core_min.array()).all() && (p.array() < core_max.array()).all();
+  }
+  bool InRegion(const Eigen::Vector3d& p) const {
+    return (p.array() >= region_min.array()).all() && (p.array() <= region_max.array()).all();
+  }
+};
 
 struct FusionOptions {
   // Minimum number of views that agree on a point, the reference view included. COLMAP's flag of the same
@@ -51,6 +74,8 @@ struct FusionOptions {
   float min_confidence = 0.0f;
   // Points outside this box are dropped (an empty box, the default, keeps everything).
   Eigen::AlignedBox3d bounding_box;
+  // Tiled fusion: only the points of this tile (FusionTile); inactive = the whole scene.
+  FusionTile tile;
   // Views whose maps are kept in memory at once; 0 = the largest neighbourhood plus one. Maps are loaded per
   // neighbourhood, so memory does not grow with the number of views.
   int cache_size = 0;
@@ -83,6 +108,8 @@ struct FusionStats {
   size_t num_fused_pixels = 0;     // pixels that went into a point (reference and neighbours)
   size_t num_map_loads = 0;        // loader calls (>= num_views; more when the cache evicts)
   size_t max_cached_views = 0;
+  size_t num_views_outside_tile = 0;  // views skipped because they cannot see the tile's region
+  size_t num_overlap_points = 0;      // points of the tile's overlap: fused for their pixels, not output
   double seconds = 0.0;
   // Where the time went: loading maps (loader and preparation), the parallel checks, the serial commits.
   double load_seconds = 0.0;
@@ -94,8 +121,10 @@ struct FusionStats {
 // other view). Points carry the mean position, the normalised mean normal (world frame), the mean colour and
 // the sorted indices of the agreeing views, in one flat PointCloud (no per-point allocations). Deterministic:
 // the result depends neither on num_threads nor on rows_per_block or cache_size.
+// With `keys`, point k's key is (view index << 32) | pixel of its reference pixel (row * map width + col):
+// points come in increasing key order, so the tiles of a partition merge back into the one-process order.
 PointCloud FuseDepthMaps(const ViewSet& views, const MapLoader& loader, const FusionOptions& options,
-                         FusionStats* stats = nullptr);
+                         FusionStats* stats = nullptr, std::vector<uint64_t>* keys = nullptr);
 
 }  // namespace fusion
 }  // namespace mvs2

@@ -1,5 +1,7 @@
 // mvs2 stereo_fusion: COLMAP's flags where they mean the same, plus the fusion's own.
 #include <iostream>
+#include <string>
+#include <tuple>
 
 #include <boost/program_options.hpp>
 
@@ -15,7 +17,7 @@ namespace {
 
 int RunStereoFusionCommand(int argc, char** argv) {
   StereoFusionOptions options;
-  std::string workspace_format = "COLMAP", output_type = "PLY";
+  std::string workspace_format = "COLMAP", output_type = "PLY", tile;
   fusion::FusionOptions& f = options.fusion;
   fusion::PointFilterOptions& filters = options.filters;
   po::options_description desc("mvs2 stereo_fusion: fuse a COLMAP dense workspace's depth maps into fused.ply");
@@ -51,10 +53,15 @@ int RunStereoFusionCommand(int argc, char** argv) {
     ("StereoFusion.sor_std_ratio", po::value(&filters.sor_std_ratio)->default_value(filters.sor_std_ratio),
      "statistical outlier removal: standard deviations")
     ("StereoFusion.voxel_size", po::value(&filters.voxel_size)->default_value(filters.voxel_size),
-     "voxel-grid down-sampling edge, scene units (0 = off)");
+     "voxel-grid down-sampling edge, scene units (0 = off)")
+    ("tile", po::value(&tile),
+     "I/N: only tile I of N of the scene's box (WORKSPACE/fusion_tiles/tile-I-of-N.ply; mvs2 merge_fusion joins them)")
+    ("tile_overlap", po::value(&options.tile_overlap)->default_value(options.tile_overlap, "automatic"),
+     "scene units a tile's region reaches past its core (< 0 = automatic)");
   // clang-format on
   po::variables_map vm;
   if (!ParseCommandLine(argc, argv, "Usage: mvs2 stereo_fusion --workspace_path DIR [options]", desc, vm)) return 0;
+  if (!tile.empty()) std::tie(options.tile_index, options.num_tiles) = ParseTile(tile);
   MVS2_CHECK(workspace_format == "COLMAP", "stereo_fusion: only --workspace_format COLMAP is supported, got "
                                                << workspace_format);
   MVS2_CHECK(output_type == "PLY", "stereo_fusion: only --output_type PLY is supported, got " << output_type);
@@ -66,6 +73,11 @@ int RunStereoFusionCommand(int argc, char** argv) {
   if (summary.num_points != summary.num_points_before_filters) {
     std::cout << ", " << summary.num_points_before_filters << " before filtering";
   }
+  if (options.num_tiles > 0) {
+    std::cout << "; tile " << options.tile_index << "/" << options.num_tiles << ": "
+              << summary.stats.num_views_outside_tile << " views outside it, " << summary.stats.num_overlap_points
+              << " points of the overlap left to their tiles";
+  }
   std::cout << ") in " << Progress::FormatDuration(summary.stats.seconds) << " (loading "
             << Progress::FormatDuration(summary.stats.load_seconds) << ", checks "
             << Progress::FormatDuration(summary.stats.check_seconds) << ", commits "
@@ -73,7 +85,39 @@ int RunStereoFusionCommand(int argc, char** argv) {
   return 0;
 }
 
+int RunMergeFusionCommand(int argc, char** argv) {
+  MergeFusionOptions options;
+  fusion::PointFilterOptions& filters = options.filters;
+  po::options_description desc(
+      "mvs2 merge_fusion: join the tiles of mvs2 stereo_fusion --tile I/N into one fused.ply + fused.ply.vis");
+  // clang-format off
+  desc.add_options()
+    ("workspace_path", po::value(&options.workspace_path)->required(), "COLMAP dense workspace")
+    ("input_path", po::value(&options.input_path), "folder of tile-I-of-N.ply (default WORKSPACE/fusion_tiles)")
+    ("output_path", po::value(&options.output_path), "fused.ply to write (default WORKSPACE/fused.ply)")
+    ("num_tiles", po::value(&options.num_tiles)->default_value(0), "N (0 = the N of the tiles found)")
+    ("StereoFusion.sor_neighbors", po::value(&filters.sor_neighbors)->default_value(filters.sor_neighbors),
+     "statistical outlier removal over the merged cloud: neighbours (0 = off)")
+    ("StereoFusion.sor_std_ratio", po::value(&filters.sor_std_ratio)->default_value(filters.sor_std_ratio),
+     "statistical outlier removal: standard deviations")
+    ("StereoFusion.voxel_size", po::value(&filters.voxel_size)->default_value(filters.voxel_size),
+     "voxel-grid down-sampling edge over the merged cloud, scene units (0 = off)");
+  // clang-format on
+  po::variables_map vm;
+  if (!ParseCommandLine(argc, argv, "Usage: mvs2 merge_fusion --workspace_path DIR [options]", desc, vm)) return 0;
+  const MergeFusionSummary summary = RunMergeFusion(options);
+  std::cout << "merge_fusion: " << summary.num_points << " points from " << summary.num_tiles << " tiles";
+  if (summary.num_points != summary.num_points_before_filters) {
+    std::cout << " (" << summary.num_points_before_filters << " before filtering)";
+  }
+  std::cout << " in " << Progress::FormatDuration(summary.seconds) << " -> " << summary.output_path << std::endl;
+  return 0;
+}
+
 }  // namespace
+
+MVS2_COMMAND("merge_fusion", "join the tiles of stereo_fusion --tile I/N into one fused.ply + .vis",
+             RunMergeFusionCommand);
 
 MVS2_COMMAND("stereo_fusion", "fuse depth maps into fused.ply + fused.ply.vis (COLMAP's stereo_fusion)",
              RunStereoFusionCommand);

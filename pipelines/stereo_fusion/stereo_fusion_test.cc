@@ -8,6 +8,7 @@
 #include "colmap_plugin/sparse_model.h"
 #include "core/depth_geometry.h"
 #include "core/error.h"
+#include "core/file_io.h"
 #include "pipelines/eval/cloud.h"
 #include "pipelines/synth/render.h"
 #include "pipelines/synth/workspace.h"
@@ -222,6 +223,126 @@ TEST_F(StereoFusionTest, CommandLineAndColmapAcceptTheWorkspace) {
   const auto no_maps = test::RunCommand(mvs2 + " stereo_fusion --workspace_path " + ws);
   EXPECT_NE(no_maps.exit_code, 0);
   EXPECT_NE(no_maps.output.find("no image has a geometric depth map"), std::string::npos) << no_maps.output;
+}
+
+// Tiles fused at once by the real command and merged give the one-process cloud byte for byte: the same points,
+// in the same order, with the same visibility. Noisy maps with outliers, so that which pixels earlier points took
+// matters along the tiles' faces.
+TEST_F(StereoFusionTest, TilesMergeIntoTheOneProcessCloud) {
+  const std::string ws = dir_->path() + "/tiles";
+  MapPerturbation noisy;
+  noisy.relative_noise = 0.002;
+  noisy.outlier_fraction = 0.05;
+  MakeWorkspaceFromSynth(SynthDir(), ws, noisy);
+  const std::string mvs2 = test::BuildPath("pipelines/mvs2") + " ";
+  const std::string fuse = mvs2 + "stereo_fusion --workspace_path " + ws + " --StereoFusion.num_threads 1";
+  const auto whole = test::RunCommand(fuse + " --output_path " + ws + "/whole.ply 2>&1");
+  ASSERT_EQ(whole.exit_code, 0) << whole.output;
+  const std::string expected_ply = ReadFile(ws + "/whole.ply"), expected_vis = ReadFile(ws + "/whole.ply.vis");
+  ASSERT_GT(colmap::ReadFusedPly(ws + "/whole.ply").size(), 10000u);
+
+  for (const int n : {4, 3}) {
+    // Two tiles at a time, as an array job runs them.
+    std::string command;
+    for (int i = 1; i <= n; ++i) {
+      command += "(" + fuse + " --tile " + std::to_string(i) + "/" + std::to_string(n) + " > " + ws + "/tile" +
+                 std::to_string(i) + ".log 2>&1 || echo FAILED " + std::to_string(i) + ") " + (i % 2 ? "& " : "; wait; ");
+    }
+    const auto tiles = test::RunCommand(command + "wait; cat " + ws + "/tile*.log");
+    ASSERT_EQ(tiles.exit_code, 0) << tiles.output;
+    ASSERT_EQ(tiles.output.find("FAILED"), std::string::npos) << tiles.output;
+    EXPECT_NE(tiles.output.find("points of the overlap left to their tiles"), std::string::npos) << tiles.output;
+    size_t tile_points = 0;
+    for (int i = 1; i <= n; ++i) {
+      const size_t points = colmap::ReadFusedPly(TilePlyPath(ws, i, n)).size();
+      EXPECT_GT(points, 0u) << "tile " << i << "/" << n;  // the partition cuts the scene, not its empty sides
+      tile_points += points;
+    }
+    const auto merge = test::RunCommand(mvs2 + "merge_fusion --workspace_path " + ws + " --num_tiles " +
+                                        std::to_string(n) + " --output_path " + ws + "/merged.ply 2>&1");
+    ASSERT_EQ(merge.exit_code, 0) << merge.output;
+    EXPECT_EQ(colmap::ReadFusedPly(ws + "/merged.ply").size(), tile_points) << merge.output;
+    EXPECT_TRUE(ReadFile(ws + "/merged.ply") == expected_ply) << n << " tiles: the merged cloud differs";
+    EXPECT_TRUE(ReadFile(ws + "/merged.ply.vis") == expected_vis) << n << " tiles: the merged visibility differs";
+  }
+
+  // Two partitions side by side need --num_tiles; a missing tile, and tiles of other options, are one line each.
+  const auto ambiguous = test::RunCommand(mvs2 + "merge_fusion --workspace_path " + ws + " 2>&1");
+  EXPECT_NE(ambiguous.exit_code, 0);
+  EXPECT_NE(ambiguous.output.find("tiles of 2 partitions"), std::string::npos) << ambiguous.output;
+  fs::remove(TilePlyPath(ws, 2, 3) + ".tile");
+  const auto missing = test::RunCommand(mvs2 + "merge_fusion --workspace_path " + ws + " --num_tiles 3 2>&1");
+  EXPECT_NE(missing.exit_code, 0);
+  EXPECT_NE(missing.output.find(TilePlyPath(ws, 2, 3) + ".tile: missing"), std::string::npos) << missing.output;
+  const auto other = test::RunCommand(fuse + " --tile 2/3 --StereoFusion.max_reproj_error 1.5 2>&1");
+  ASSERT_EQ(other.exit_code, 0) << other.output;
+  const auto mixed = test::RunCommand(mvs2 + "merge_fusion --workspace_path " + ws + " --num_tiles 3 2>&1");
+  EXPECT_NE(mixed.exit_code, 0);
+  EXPECT_NE(mixed.output.find("from another partition, options or set of images than tile 1"), std::string::npos)
+      << mixed.output;
+  const auto bad = test::RunCommand(fuse + " --tile 4/3 2>&1");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.output.find("--tile must be I/N with 1 <= I <= N"), std::string::npos) << bad.output;
+  const auto filtered = test::RunCommand(fuse + " --tile 1/3 --StereoFusion.voxel_size 0.01 2>&1");
+  EXPECT_NE(filtered.exit_code, 0);
+  EXPECT_NE(filtered.output.find("run at mvs2 merge_fusion"), std::string::npos) << filtered.output;
+}
+
+// A tile skips the views that cannot see its region, and fuses no more than its share of the pixels.
+TEST_F(StereoFusionTest, ATileLoadsOnlyTheViewsThatSeeIt) {
+  const std::string ws = dir_->path() + "/tile_views";
+  MakeWorkspaceFromSynth(SynthDir(), ws);
+  StereoFusionOptions options;
+  options.workspace_path = ws;
+  options.fusion.num_threads = 1;
+  options.output_path = ws + "/whole.ply";
+  const StereoFusionSummary whole = RunStereoFusion(options);
+  options.num_tiles = 8;
+  size_t points = 0, outside = 0;  // ring cameras all see every tile: nothing to skip here
+  for (int i = 1; i <= 8; ++i) {
+    options.tile_index = i;
+    options.output_path = "";
+    const StereoFusionSummary tile = RunStereoFusion(options);
+    EXPECT_TRUE(tile.tile.active);
+    EXPECT_LT(tile.stats.num_fused_pixels, whole.stats.num_fused_pixels) << "tile " << i;
+    points += tile.num_points;
+    outside += tile.stats.num_views_outside_tile;
+  }
+  EXPECT_EQ(points, whole.num_points);
+  // Every camera of this ring sees the whole box; a tile high above the scene is outside every view.
+  options.num_tiles = 0;
+  options.tile_index = 0;
+  options.output_path = ws + "/above.ply";
+  options.fusion.tile.active = true;
+  options.fusion.tile.core_min = options.fusion.tile.region_min = Eigen::Vector3d(-1, -1, 1000);
+  options.fusion.tile.core_max = options.fusion.tile.region_max = Eigen::Vector3d(1, 1, 1001);
+  const StereoFusionSummary above = RunStereoFusion(options);
+  EXPECT_EQ(above.stats.num_views_outside_tile, 8u);
+  EXPECT_EQ(above.stats.num_map_loads, 0u);
+  EXPECT_EQ(above.num_points, 0u);
+  (void)outside;
+}
+
+TEST(TilePartition, CutsTheLongestAxesAndCoversSpace) {
+  std::vector<Eigen::Vector3d> points;
+  for (int i = 0; i <= 100; ++i) points.emplace_back(4.0 * i / 100, 1.0 * i / 100, 0.5);
+  const TilePartition partition = MakeTilePartition(points, 6);
+  EXPECT_EQ(partition.dims[0], 6);  // 3 then 2, both to x: its cells stay the longest
+  EXPECT_EQ(partition.dims[1] * partition.dims[2], 1);
+  // Every point of space in exactly one core; the faces between cores are shared exactly.
+  for (const Eigen::Vector3d& p : {Eigen::Vector3d(-100, 0, 0), Eigen::Vector3d(0.04 + 3.92 / 6, 0.5, 9),
+                                   Eigen::Vector3d(1e9, -1e9, 0), Eigen::Vector3d(2.0, 0.3, 0.5)}) {
+    int owners = 0;
+    for (int i = 1; i <= 6; ++i) owners += partition.Tile(i, 0.0).InCore(p) ? 1 : 0;
+    EXPECT_EQ(owners, 1) << p.transpose();
+  }
+  const fusion::FusionTile tile = partition.Tile(2, 0.25);
+  EXPECT_DOUBLE_EQ(tile.region_min.x(), tile.core_min.x() - 0.25);
+  EXPECT_TRUE(std::isinf(tile.core_min.y()) && std::isinf(tile.core_max.z()));
+  EXPECT_EQ(ParseTile("3/8"), std::make_pair(3, 8));
+  EXPECT_THROW(ParseTile("0/8"), Error);
+  EXPECT_THROW(ParseTile("3/"), Error);
+  EXPECT_THROW(ParseTile("3-8"), Error);
 }
 
 }  // namespace
