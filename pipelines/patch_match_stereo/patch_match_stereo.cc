@@ -502,9 +502,14 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
     std::vector<int> chunk;
     if (!options.image_range.empty()) {
       const auto [first, last] = ParseImageRange(options.image_range);
-      MVS2_CHECK(first < static_cast<int>(references.size()),
-                 "patch_match_stereo: --image_range " << options.image_range << " starts past the last of the "
-                                                      << references.size() << " references of " << ws);
+      if (first >= static_cast<int>(references.size())) {
+        // The last chunks of a job array sized before SfM knew how many images it would register.
+        std::cout << "patch_match_stereo: --image_range " << options.image_range << " starts past the last of the "
+                  << references.size() << " references of " << ws << ": nothing to compute" << std::endl;
+        summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        summary.peak_memory_gb = PeakRssGb();
+        return summary;
+      }
       chunk.assign(references.begin() + first,
                    references.begin() + std::min(last, static_cast<int>(references.size())));
     } else {

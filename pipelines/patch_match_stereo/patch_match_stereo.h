@@ -112,8 +112,8 @@ struct PatchMatchStereoOptions {
   // and written, the rest of the workspace is read as needed; at most one of the two. `image_list`: a file with
   // one image name per line (blank lines and lines starting with '#' skipped). `image_range` "A:B": the
   // references A..B-1 (0-based) in the order of stereo/fusion.cfg (the model's file order, images without a
-  // neighbour left out); B past the end means up to the last. Chunks never write another chunk's files, so they
-  // may run at once on a shared filesystem. The geometric pass of a chunk reads its sources' photometric maps:
+  // neighbour left out); B past the end means up to the last, A past it nothing. Chunks never write another
+  // chunk's files, so they may run at once on a shared filesystem. The geometric pass of a chunk reads its sources' photometric maps:
   // those of sources outside the chunk must already be there (run every chunk with geom_consistency false
   // first, as COLMAP's run-colmap-geometric.sh runs its two passes), else the run stops naming them.
   std::string image_list;

@@ -714,10 +714,13 @@ TEST_F(PatchMatchStereoTest, ChunksRunningAtOnceEqualOneProcess) {
   ASSERT_EQ(got_names, expected_names);
   for (const auto& [name, bytes] : expected) EXPECT_TRUE(got.at(name) == bytes) << name << " differs";
 
-  // A chunk of nothing, a bad range and an unknown name: one line each, naming the problem.
+  // A bad range and an unknown name: one line each, naming the problem.
+  // A range past the last reference (the tail of an array sized by the photos, before SfM) computes nothing.
   const auto past = test::RunCommand(command + " --image_range 6:9 2>&1");
-  EXPECT_NE(past.exit_code, 0);
-  EXPECT_THAT(past.output, ::testing::HasSubstr("starts past the last of the 6 references"));
+  EXPECT_EQ(past.exit_code, 0) << past.output;
+  EXPECT_THAT(past.output, ::testing::HasSubstr("starts past the last of the 6 references of " + ws +
+                                                ": nothing to compute"));
+  EXPECT_TRUE(StereoFiles(ws) == got) << "a chunk past the end changed the workspace";
   const auto bad = test::RunCommand(command + " --image_range 3:3 2>&1");
   EXPECT_NE(bad.exit_code, 0);
   EXPECT_THAT(bad.output, ::testing::HasSubstr("--image_range must be A:B with 0 <= A < B"));
