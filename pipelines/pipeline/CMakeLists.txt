@@ -48,6 +48,7 @@ mvs2_library(mvs2_pipeline
     report_viewer.cc
     "${CMAKE_CURRENT_BINARY_DIR}/viewer_assets.cc"
     runner.cc
+    slurm.cc
     stage_record.cc
   PUBLIC_LIBS mvs2_core mvs2_colmap_plugin mvs2_fusion mvs2_network mvs2_stereo_fusion mvs2_patch_match_stereo
   PRIVATE_LIBS ${OpenCV_LIBS})

@@ -18,12 +18,12 @@ namespace fs = std::filesystem;
 namespace mvs2 {
 namespace pipeline {
 
-void Pipeline::RunDepthStage(StageRecord* record) {
+void Pipeline::PrepareDepthMaps(const KeyValues& depth_options) {
   // The maps of an interrupted run are complete files (written atomically) and are reused when that run had
   // these options; any other maps are stale.
   const std::string started = (fs::path(out_) / ".mvs2" / "depth.started").string();
   StageRecord current;
-  current.options = record->options;
+  current.options = depth_options;
   const std::optional<StageRecord> previous = ReadRecord(started);
   if (!previous || previous->options != current.options) {
     for (const char* dir : {"depth_maps", "normal_maps", "confidence_maps", "occlusion_maps"}) {
@@ -31,6 +31,9 @@ void Pipeline::RunDepthStage(StageRecord* record) {
     }
     WriteRecord(started, current);
   }
+}
+
+PatchMatchStereoOptions Pipeline::DepthSettings() const {
   PatchMatchStereoOptions pms;
   pms.workspace_path = out_;
   pms.max_image_size = -1;  // the undistorter already applied it
@@ -44,7 +47,13 @@ void Pipeline::RunDepthStage(StageRecord* record) {
   pms.adapt_iters = options_.adapt_iters;
   pms.mask_path = MasksDir();  // masked pixels never get depth
   pms.verbose = options_.verbose;
-  const PatchMatchStereoSummary result = RunPatchMatchStereo(pms);
+  return pms;
+}
+
+void Pipeline::RunDepthStage(StageRecord* record) {
+  PrepareDepthMaps(record->options);
+  // After Slurm's chunks every map is there from the same inputs: this only checks and resumes them.
+  const PatchMatchStereoSummary result = RunPatchMatchStereo(DepthSettings());
   for (const std::string& skipped : result.skipped) Note("no depth map for " + skipped);
   for (const std::string& warning : result.warnings) Note("depth: " + warning);
   record->results["depth_maps"] = std::to_string(result.num_images);
@@ -53,7 +62,7 @@ void Pipeline::RunDepthStage(StageRecord* record) {
   summary_.num_depth_maps = result.num_images;
 }
 
-void Pipeline::RunFusionStage(StageRecord* record) {
+StereoFusionOptions Pipeline::FusionSettings() {
   StereoFusionOptions fusion;
   fusion.workspace_path = out_;
   fusion.output_path = (fs::path(out_) / "fused.ply").string();
@@ -68,6 +77,28 @@ void Pipeline::RunFusionStage(StageRecord* record) {
     WriteTextFileAtomic(fusion.bbox_path, FormatExact(b.min().x()) + " " + FormatExact(b.min().y()) + " " +
                                               FormatExact(b.min().z()) + "\n" + FormatExact(b.max().x()) + " " +
                                               FormatExact(b.max().y()) + " " + FormatExact(b.max().z()) + "\n");
+  }
+  return fusion;
+}
+
+void Pipeline::RunFusionStage(StageRecord* record) {
+  StereoFusionOptions fusion = FusionSettings();
+  if (merge_tiles_) {
+    // The Slurm jobs fused the tiles (stereo_fusion --tile I/N): merged here into the one-process cloud.
+    MergeFusionOptions merge;
+    merge.workspace_path = out_;
+    merge.output_path = fusion.output_path;
+    merge.num_tiles = options_.slurm_num_tiles;
+    merge.filters = fusion.filters;
+    const MergeFusionSummary merged = RunMergeFusion(merge);
+    if (merged.num_points == 0) Note("the fusion kept no points: the depth maps do not agree across views");
+    record->results["points"] = std::to_string(merged.num_points);
+    record->results["detail"] = std::to_string(merged.num_points) + " points merged from " +
+                                std::to_string(merged.num_tiles) + " tiles" +
+                                (settings_.bbox.isEmpty() ? "" : " inside the box") +
+                                (options_.mask_path.empty() ? "" : ", masked");
+    summary_.num_points = merged.num_points;
+    return;
   }
   const StereoFusionSummary result = RunStereoFusion(fusion);
   if (result.num_points == 0) Note("the fusion kept no points: the depth maps do not agree across views");

@@ -73,10 +73,24 @@ int main(int argc, char** argv) {
     ("overwrite", po::bool_switch(&options.overwrite), "replace a reconstruction of other photos in OUT")
     ("stop_after", po::value(&options.stop_after), "stop after this stage: check, sfm, align, depth, fusion, mesh, report")
     ("min_free_space_gb", po::value<double>(), "free space required before each heavy stage (default: an estimate)")
-    ("quiet", "only the summary and errors");
+    ("quiet", "only the summary and errors")
+    ("executor", po::value(&options.executor)->default_value(options.executor),
+     "local | slurm: run depth and fusion in jobs of a Slurm cluster that shares OUT (docs/PIPELINE.md)")
+    ("slurm_partition", po::value(&options.slurm_partition), "slurm: sbatch --partition")
+    ("slurm_chunk_size", po::value(&options.slurm_chunk_size)->default_value(options.slurm_chunk_size),
+     "slurm: reference images per depth job")
+    ("slurm_num_tiles", po::value(&options.slurm_num_tiles)->default_value(options.slurm_num_tiles),
+     "slurm: fusion tiles (0 = one per 4 depth chunks)")
+    ("slurm_args", po::value(&options.slurm_args), "slurm: more sbatch arguments, split at spaces (\"--mem=8G --time=2:00:00\")")
+    ("slurm_poll_seconds", po::value(&options.slurm_poll_seconds)->default_value(options.slurm_poll_seconds),
+     "slurm: how often the workspace is read while following the jobs")
+    ("detach", po::bool_switch(&options.detach), "slurm: submit and return; rerun the same command to follow or see the result");
   // clang-format on
   po::options_description hidden;
   hidden.add_options()("images", po::value(&options.image_path))("out", po::value(&options.output_path));
+  // What a Slurm job runs (the executor's job scripts pass them).
+  hidden.add_options()("slurm_task", po::value(&options.slurm_task))("slurm_index", po::value(&options.slurm_index));
+  for (int i = 1; i < argc; ++i) options.arguments.push_back(argv[i]);
   po::options_description all;
   all.add(desc).add(hidden);
   po::positional_options_description positional;

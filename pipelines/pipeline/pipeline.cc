@@ -17,6 +17,15 @@ PipelineSummary RunPipeline(const PipelineOptions& options) {
 std::string FormatPipelineSummary(const PipelineSummary& summary) {
   std::ostringstream out;
   out << std::fixed << std::setprecision(2);
+  if (summary.task) {
+    for (const std::string& line : summary.slurm) out << line << "\n";
+    return out.str();
+  }
+  if (summary.detached) {
+    out << "Submitted (--detach): rerun the same command to follow the jobs or see the result:\n";
+    for (const std::string& line : summary.slurm) out << "  " << line << "\n";
+    return out.str();
+  }
   out << "Summary:\n";
   out << "  images:     " << summary.num_input_images << " found, " << summary.registered_images.size()
       << " registered";
@@ -36,6 +45,10 @@ std::string FormatPipelineSummary(const PipelineSummary& summary) {
   for (const StageResult& stage : summary.stages) {
     out << "    " << std::left << std::setw(10) << stage.name << std::setw(8) << (stage.ran ? "ran" : "skipped")
         << std::right << std::setw(12) << Progress::FormatDuration(stage.seconds) << "  " << stage.detail << "\n";
+  }
+  if (!summary.slurm.empty()) {
+    out << "  slurm:\n";
+    for (const std::string& line : summary.slurm) out << "    " << line << "\n";
   }
   out << "  total:      " << Progress::FormatDuration(summary.seconds) << ", peak memory " << summary.peak_memory_gb
       << " GB (mvs2-pipeline), " << summary.peak_child_memory_gb << " GB (largest colmap step)\n";

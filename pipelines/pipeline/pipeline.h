@@ -82,6 +82,24 @@ struct PipelineOptions {
   // Fail when fewer than this many images are registered (at least 3).
   int min_registered_images = 3;
   bool verbose = true;
+
+  // Where the work runs (docs/PIPELINE.md, "Slurm"): "local", this process, or "slurm", jobs of a Slurm cluster
+  // sharing OUT: SfM as one job, depth as two job arrays of chunks (photometric, then geometric), fusion as an
+  // array of tiles, then merge and report (with mesh), each after the last (sbatch --dependency=afterok).
+  std::string executor = "local";
+  std::string slurm_partition;   // sbatch --partition; empty = the cluster's default
+  int slurm_chunk_size = 50;     // references per depth job
+  int slurm_num_tiles = 0;       // fusion tiles; 0 = one per 4 chunks of photos (at least 1)
+  std::string slurm_args;        // more sbatch arguments, split at spaces (e.g. "--mem=8G --time=2:00:00")
+  double slurm_poll_seconds = 5.0;  // how often the workspace is read while following the jobs
+  // Submit and return at once; a later run with the same OUT reports the jobs' progress, or resumes.
+  bool detach = false;
+  // What one Slurm job runs (set by the job scripts, not by users): sfm, depth_photometric, depth_geometric,
+  // fusion_tile, merge or report, and the chunk or tile (slurm_index).
+  std::string slurm_task;
+  int slurm_index = 0;
+  // mvs2-pipeline's own arguments, as given (main.cc), which the jobs run again with their --slurm_task.
+  std::vector<std::string> arguments;
 };
 
 struct StageResult {
@@ -105,6 +123,10 @@ struct PipelineSummary {
   double peak_memory_gb = 0.0;           // this process (getrusage)
   double peak_child_memory_gb = 0.0;     // the largest colmap child
   std::string fused_path, mesh_path, report_path;
+  // --executor slurm: one line per phase (job id, tasks, retries), and whether the run detached.
+  std::vector<std::string> slurm;
+  bool detached = false;
+  bool task = false;  // one Slurm job's task (--slurm_task): `slurm` holds its line
 };
 
 // Runs (or resumes) the pipeline. Bad input throws mvs2::Error with a one-line message naming the file or

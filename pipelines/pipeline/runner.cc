@@ -77,6 +77,14 @@ void Pipeline::CheckOptions() {
   }
   p.fusion.Check();
   p.filters.Check();
+  MVS2_CHECK(o.executor == "local" || o.executor == "slurm",
+             "--executor must be local or slurm, got '" << o.executor << "'");
+  MVS2_CHECK(o.slurm_chunk_size >= 1, "--slurm_chunk_size must be at least 1, got " << o.slurm_chunk_size);
+  MVS2_CHECK(o.slurm_num_tiles >= 0, "--slurm_num_tiles must be 0 (automatic) or positive, got " << o.slurm_num_tiles);
+  MVS2_CHECK(o.slurm_poll_seconds > 0, "--slurm_poll_seconds must be positive, got " << o.slurm_poll_seconds);
+  // Concurrent chunks would each adapt the weights (patch_match_stereo refuses it in a chunk).
+  MVS2_CHECK(o.executor != "slurm" || o.adapt_iters == 0,
+             "--adapt_iters is not supported with --executor slurm (the depth chunks do not adapt)");
   // The tools and the weights before any work: a missing one should not cost an SfM run first.
   settings_.colmap = colmap::FindColmapBinary(o.colmap_binary);
   settings_.weights = o.weights.empty() ? network::DefaultWeightsPath() : o.weights;
@@ -195,14 +203,25 @@ void Pipeline::ClearDenseWorkspace() {
 
 PipelineSummary Pipeline::Run() {
   CheckOptions();
+  if (!options_.slurm_task.empty()) return RunSlurmTask();
   const std::string fingerprint = FingerprintPhotos(&images_, &summary_.skipped_files);
   summary_.num_input_images = static_cast<int>(images_.size());
+  if (options_.executor == "slurm") return RunOnSlurm(fingerprint);
+  return RunLocally(fingerprint);
+}
+
+PipelineSummary Pipeline::RunLocally(const std::string& fingerprint) {
   std::unique_ptr<FileLock> lock;
   PrepareOutput(fingerprint, &lock);
   if (!summary_.skipped_files.empty()) {
     Note("skipped " + std::to_string(summary_.skipped_files.size()) + " non-image file(s) in " + options_.image_path +
          ": " + JoinStrings(summary_.skipped_files, ", ", 20));
   }
+  std::vector<Stage> stages = BuildStages(fingerprint);
+  return RunStages(stages);
+}
+
+std::vector<Pipeline::Stage> Pipeline::BuildStages(const std::string& fingerprint) {
   const QualityPreset& p = settings_.preset;
   const std::string masks_hash = MasksHash();
   const std::string mask_path = options_.mask_path.empty() ? "" : fs::absolute(options_.mask_path).string();
@@ -321,7 +340,18 @@ PipelineSummary Pipeline::Run() {
                     [this](StageRecord* r) { RunReportStage(r); },
                     [this](const StageRecord&) { summary_.report_path = (fs::path(out_) / "report.html").string(); },
                     nullptr});
+  return stages;
+}
 
+bool Pipeline::AllRecorded(const std::vector<Stage>& stages) const {
+  for (const Stage& stage : stages) {
+    const std::optional<StageRecord> record = ReadRecord(RecordPath(out_, stage.name));
+    if (!record || record->options != stage.options) return false;
+  }
+  return true;
+}
+
+PipelineSummary Pipeline::RunStages(std::vector<Stage>& stages) {
   bool upstream_ran = false;
   for (size_t s = 0; s < stages.size(); ++s) {
     Stage& stage = stages[s];

@@ -16,8 +16,10 @@
 
 #include "colmap_plugin/colmap_runner.h"
 #include "core/file_io.h"
+#include "pipelines/patch_match_stereo/patch_match_stereo.h"
 #include "pipelines/pipeline/pipeline.h"
 #include "pipelines/pipeline/stage_record.h"
+#include "pipelines/stereo_fusion/stereo_fusion.h"
 
 namespace mvs2 {
 namespace pipeline {
@@ -47,6 +49,20 @@ class Pipeline {
     std::function<double()> space_gb;  // free space needed before it runs; null = no check
   };
 
+  PipelineSummary RunLocally(const std::string& fingerprint);
+  std::vector<Stage> BuildStages(const std::string& fingerprint);
+  // Runs the stages in order, skipping those whose record matches (until one runs), and returns the summary.
+  PipelineSummary RunStages(std::vector<Stage>& stages);
+  bool AllRecorded(const std::vector<Stage>& stages) const;
+  // --executor slurm (slurm.cc): submits the jobs, follows them from the workspace (or detaches), and prints the
+  // summary once the last job is done; RunSlurmTask is what one job runs (--slurm_task).
+  PipelineSummary RunOnSlurm(const std::string& fingerprint);
+  PipelineSummary RunSlurmTask();
+  // The depth stage's settings (RunDepthStage and the chunks), and its start: maps of other options removed.
+  PatchMatchStereoOptions DepthSettings() const;
+  void PrepareDepthMaps(const KeyValues& depth_options);
+  // The fusion stage's settings (RunFusionStage and the tiles).
+  StereoFusionOptions FusionSettings();
   void CheckOptions();
   // Checks OUT against the photos, takes OUT's lock (into `lock`) and only then, with --overwrite, removes the
   // previous reconstruction.
@@ -75,6 +91,8 @@ class Pipeline {
   void Note(const std::string& text);
   std::ostream& log() { return options_.verbose ? std::cout : null_; }
 
+  // The fusion stage merges the tiles of the Slurm jobs (fusion_tiles/) instead of fusing the scene.
+  bool merge_tiles_ = false;
   PipelineOptions options_;
   std::string out_;
   Settings settings_;
