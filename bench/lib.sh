@@ -40,3 +40,73 @@ replace_docs_section() {  # DOCS HEADING SECTION
   mv "$tmp" "$docs"
   rm -f "$tmp.section"
 }
+
+# A one-node Slurm cluster in DIR (munged, slurmctld, slurmd on localhost, free ports, linuxproc, no cgroups), as
+# tests/slurm_cluster.h starts it for the tests; exports SLURM_CONF. DIR must be short (slurmd's sockets live in
+# its spool: under 108 bytes). stop_slurm_cluster stops the daemons by their pid files.
+start_slurm_cluster() {  # DIR
+  local d="$1" port1 port2 user cpus i
+  mkdir -p "$d/munge" "$d/state" "$d/spool" "$d/log"
+  chmod 700 "$d/munge"
+  dd if=/dev/urandom of="$d/munge/munge.key" bs=1024 count=1 2>/dev/null
+  chmod 600 "$d/munge/munge.key"
+  munged --force --key-file="$d/munge/munge.key" --socket="$d/munge/munge.socket" --pid-file="$d/munge/munged.pid" \
+    --log-file="$d/log/munged.log" --seed-file="$d/munge/munged.seed"
+  read -r port1 port2 < <(python3 -c 'import socket
+s=[socket.socket() for _ in range(2)]
+[x.bind(("127.0.0.1",0)) for x in s]
+print(*[x.getsockname()[1] for x in s])')
+  user="$(id -un)"
+  cpus="$(nproc)"
+  cat > "$d/slurm.conf" <<CONF
+ClusterName=mvs2bench
+SlurmctldHost=localhost
+SlurmctldPort=$port1
+SlurmdPort=$port2
+SlurmUser=$user
+SlurmdUser=$user
+AuthType=auth/munge
+CredType=cred/munge
+AuthInfo=socket=$d/munge/munge.socket
+StateSaveLocation=$d/state
+SlurmdSpoolDir=$d/spool
+SlurmctldPidFile=$d/slurmctld.pid
+SlurmdPidFile=$d/slurmd.pid
+SlurmctldLogFile=$d/log/slurmctld.log
+SlurmdLogFile=$d/log/slurmd.log
+ProctrackType=proctrack/linuxproc
+TaskPlugin=task/none
+JobAcctGatherType=jobacct_gather/none
+AccountingStorageType=accounting_storage/none
+JobCompType=jobcomp/none
+MpiDefault=none
+SchedulerType=sched/backfill
+SelectType=select/cons_tres
+SelectTypeParameters=CR_CPU
+SchedulerParameters=sched_interval=1
+ReturnToService=2
+MinJobAge=300
+NodeName=localhost NodeHostname=localhost NodeAddr=127.0.0.1 CPUs=$cpus RealMemory=1000 State=UNKNOWN
+PartitionName=debug Nodes=localhost Default=YES MaxTime=INFINITE State=UP
+CONF
+  export SLURM_CONF="$d/slurm.conf"
+  slurmctld -f "$SLURM_CONF" -i
+  slurmd -f "$SLURM_CONF" -N localhost
+  for i in $(seq 1 300); do
+    [ "$(sinfo -h -o %t 2>/dev/null)" = idle ] && return 0
+    sleep 0.2
+  done
+  echo "start_slurm_cluster: the node did not become idle; see $d/log" >&2
+  return 1
+}
+
+stop_slurm_cluster() {  # DIR
+  local d="$1" f pid
+  scancel --quiet --partition=debug 2>/dev/null || true
+  for f in "$d/slurmd.pid" "$d/slurmctld.pid" "$d/munge/munged.pid"; do
+    pid="$(cat "$f" 2>/dev/null || true)"
+    [ -n "$pid" ] || continue
+    kill "$pid" 2>/dev/null || true
+    for _ in $(seq 1 100); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+  done
+}

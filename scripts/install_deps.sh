@@ -36,6 +36,8 @@ TEST_PACKAGES=(
   # scripts/fuzz.sh: clang with libFuzzer and the sanitizer runtimes (-fsanitize=fuzzer,address,undefined), and
   # llvm-symbolizer for readable stacks in sanitizer reports
   clang libclang-rt-14-dev llvm
+  # pipeline slurm_test: a one-node Slurm cluster (munged, slurmctld, slurmd) for mvs2-pipeline --executor slurm
+  slurm-wlm munge
 )
 case "${1:-}" in
   "") PACKAGES+=("${TEST_PACKAGES[@]}") ;;

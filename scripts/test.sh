@@ -21,6 +21,8 @@ cmake --build "$build" -j "$jobs"
 export MVS2_REQUIRE_BROWSER=1
 # soak_test mounts small and read-only tmpfs folders (root): here a missing permission fails instead of skipping.
 export MVS2_REQUIRE_MOUNTS=1
+# slurm_test starts a one-node Slurm cluster (slurm-wlm, munge): here one that does not start fails instead of skipping.
+export MVS2_REQUIRE_SLURM=1
 ctest --test-dir "$build" --output-on-failure -j "$jobs" "$@"
 echo "test.sh: build and tests in $SECONDS s"
 [ "${MVS2_SKIP_SANITIZERS:-0}" = 1 ] && exit 0

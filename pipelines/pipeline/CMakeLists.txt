@@ -78,4 +78,10 @@ if(MVS2_BUILD_TESTS)
       soak_test.cc
     LIBS mvs2_pipeline mvs2_synth mvs2_network ${TORCH_LIBRARIES})
   add_dependencies(soak_test mvs2-pipeline)
+  # --executor slurm on a one-node Slurm cluster started by the test (tests/slurm_cluster.h).
+  mvs2_test(slurm_test
+    SOURCES
+      slurm_test.cc
+    LIBS mvs2_pipeline mvs2_synth mvs2_network ${TORCH_LIBRARIES})
+  add_dependencies(slurm_test mvs2-pipeline)
 endif()

@@ -162,10 +162,12 @@ int NumTasks(const Submission& submission, const std::string& phase) {
 }
 
 // The jobs of `ids` that Slurm still has queued or running (squeue; purged and finished jobs are not listed).
-std::vector<std::string> AliveJobs(const std::vector<std::string>& ids) {
+// With `held`, also "ID (REASON)" of those pending for a reason no scheduling ends: held by a user or an
+// admin, or after a launch failure (a node's problem, "launch failed requeued held").
+std::vector<std::string> AliveJobs(const std::vector<std::string>& ids, std::vector<std::string>* held = nullptr) {
   if (ids.empty()) return {};
   int code = 0;
-  const std::string output = Capture("squeue -h -o %F -j " + JoinStrings(ids, ","), &code);
+  const std::string output = Capture("squeue -h -o '%F|%T|%r' -j " + JoinStrings(ids, ","), &code);
   std::vector<std::string> alive;
   if (code != 0) {
     // squeue fails when no id is known any more ("Invalid job id specified"); anything else is an error.
@@ -175,7 +177,13 @@ std::vector<std::string> AliveJobs(const std::vector<std::string>& ids) {
   }
   for (std::string line : SplitString(output, '\n')) {
     line.erase(line.find_last_not_of(" \t\r") + 1);
-    if (!line.empty() && std::find(alive.begin(), alive.end(), line) == alive.end()) alive.push_back(line);
+    const std::vector<std::string> fields = SplitString(line, '|');
+    if (fields.empty() || fields[0].empty()) continue;
+    if (std::find(alive.begin(), alive.end(), fields[0]) == alive.end()) alive.push_back(fields[0]);
+    const std::string reason = fields.size() > 2 ? fields[2] : "";
+    if (held != nullptr && (reason.find("held") != std::string::npos || reason.find("Held") != std::string::npos)) {
+      held->push_back(fields[0] + " (" + reason + ")");
+    }
   }
   return alive;
 }
@@ -394,7 +402,8 @@ PipelineSummary Pipeline::RunOnSlurm(const std::string& fingerprint) {
       }
       break;
     }
-    if (AliveJobs(ids).empty()) {
+    std::vector<std::string> held;
+    if (AliveJobs(ids, &held).empty()) {
       lines = phase_lines(&all_ok);  // the last task may have finished since
       if (all_ok || !failures.empty()) continue;
       for (const Phase& phase : kPhases) {
@@ -408,6 +417,10 @@ PipelineSummary Pipeline::RunOnSlurm(const std::string& fingerprint) {
       }
       break;
     }
+    // A held job waits for a person (scontrol release) or for ever: said, instead of followed in silence.
+    MVS2_CHECK(held.empty(), "Slurm holds job " << JoinStrings(held, ", ")
+                                                << ": release it (scontrol release ID) or cancel it, then rerun this "
+                                                   "command to follow or resubmit (logs: " << dir << "/logs)");
     const std::string now_line = JoinStrings(lines, "; ");
     const auto now = std::chrono::steady_clock::now();
     if (now_line != last || now - last_print > std::chrono::seconds(30)) {
