@@ -162,8 +162,8 @@ std::vector<std::vector<int>> NeighborsBySharedPoints(const colmap::Reconstructi
 // pixels across), and whether they were fused depends in turn on points one more step away, so no finite overlap
 // is exact in every case. One step at the farthest depth (a camera's distance to the farthest corner of the box)
 // and the smallest focal length of the maps, times three: on stereo_fusion_test's rendered scene (noisy maps,
-// 5% outliers), 4 tiles merge into the one-process bytes from an overlap of 0.3 units on, 0.7 of one such step
-// (0.1 leaves 27 extra points of 150,000 at the faces, 0 leaves 1,100).
+// 5% outliers; one step 0.30 units there), 4 tiles merge into the one-process bytes from an overlap of 0.3 units
+// on (of 150,800 points, 0.1 leaves 1 extra point at the faces, 0.02 leaves 26, 0 leaves 672).
 constexpr int kOverlapSteps = 3;
 
 double AutomaticOverlap(const ViewSet& views, const TilePartition& partition, const fusion::FusionOptions& fusion,
