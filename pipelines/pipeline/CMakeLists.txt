@@ -48,6 +48,7 @@ mvs2_library(mvs2_pipeline
     report_viewer.cc
     "${CMAKE_CURRENT_BINARY_DIR}/viewer_assets.cc"
     runner.cc
+    slurm.cc
     stage_record.cc
   PUBLIC_LIBS mvs2_core mvs2_colmap_plugin mvs2_fusion mvs2_network mvs2_stereo_fusion mvs2_patch_match_stereo
   PRIVATE_LIBS ${OpenCV_LIBS})
@@ -82,4 +83,10 @@ if(MVS2_BUILD_TESTS)
       soak_test.cc
     LIBS mvs2_pipeline mvs2_synth mvs2_network ${TORCH_LIBRARIES})
   add_dependencies(soak_test mvs2-pipeline)
+  # --executor slurm on a one-node Slurm cluster started by the test (tests/slurm_cluster.h).
+  mvs2_test(slurm_test
+    SOURCES
+      slurm_test.cc
+    LIBS mvs2_pipeline mvs2_synth mvs2_network ${TORCH_LIBRARIES})
+  add_dependencies(slurm_test mvs2-pipeline)
 endif()
