@@ -7,8 +7,8 @@
 #   OUT     becomes a COLMAP dense workspace: OUT/fused.ply (+ .vis), OUT/report.html, OUT/sparse, OUT/stereo.
 #
 # Useful options (docs/PIPELINE.md has them all):
-#   --quality fast       a first look in a few minutes (800 px images, 64 depth planes, 2 source views)
-#   --quality high       2400 px images, 192 planes, 6 source views (slow on a CPU)
+#   --quality fast       a first look in a few minutes (800 px images, 64 depth planes, no refinement)
+#   --quality high       2400 px images, 128 planes, refinement against 4 views (slowest, most complete)
 #   --mesh               also OUT/meshed-poisson.ply (colmap poisson_mesher)
 #   --matcher sequential photos taken along a path (video frames): match each with its successors only
 #                        (above 150 photos auto already matches fewer pairs than all: spatial when they carry
