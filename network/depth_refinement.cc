@@ -322,15 +322,16 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         const int best = textured ? sweep(static_cast<int>(wide_depths.size())) : -1;
         w = &fine;
         load_window(col);
-        if (best >= 0 && aggregated[best] >= options.wide_min_ncc &&
-            local_search(col, wide_depths[best], fronto, &refined, &score) == 0 && score >= options.wide_min_ncc) {
-          strict = false;
+        const bool found = best >= 0 && aggregated[best] >= options.wide_min_ncc &&
+                           local_search(col, wide_depths[best], fronto, &refined, &score) == 0 &&
+                           score >= options.wide_min_ncc;
+        strict = false;
+        if (found) {
           out.at(row, col) = refined;
           from_wide.at(row, col) = 1;
           ++counts[5];
           continue;
         }
-        strict = false;
       }
       ++counts[status];
     }
