@@ -3,6 +3,7 @@
 #include <cstdint>
 #include <iomanip>
 #include <sstream>
+#include <stdexcept>
 
 namespace mvs2 {
 
@@ -26,6 +27,25 @@ std::vector<std::string> SplitString(const std::string& text, char sep) {
   std::istringstream in(text);
   while (std::getline(in, item, sep)) items.push_back(item);
   return items;
+}
+
+std::optional<int> ParseInt(const std::string& text) {
+  if (text.empty()) return std::nullopt;
+  try {
+    size_t used = 0;
+    const int value = std::stoi(text, &used);
+    if (used == text.size()) return value;
+  } catch (const std::exception&) {
+  }
+  return std::nullopt;
+}
+
+std::optional<std::pair<int, int>> ParseIntPair(const std::string& text, char sep) {
+  const size_t at = text.find(sep);
+  if (at == std::string::npos) return std::nullopt;
+  const std::optional<int> first = ParseInt(text.substr(0, at)), second = ParseInt(text.substr(at + 1));
+  if (!first || !second) return std::nullopt;
+  return std::make_pair(*first, *second);
 }
 
 std::string FormatExact(double value) {

@@ -1,8 +1,10 @@
-// Small string helpers shared by every layer: joining and splitting lists, numbers written so that they read
-// back exactly, the first line of a message, and Base64 (RFC 4648) for data embedded in text files.
+// Small string helpers shared by every layer: joining and splitting lists, reading whole ints, numbers written so
+// that they read back exactly, the first line of a message, and Base64 (RFC 4648) for data embedded in text files.
 #pragma once
 
+#include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace mvs2 {
@@ -14,6 +16,13 @@ std::string JoinStrings(const std::vector<std::string>& items, const std::string
 // The pieces of `text` between the separators; empty text gives no pieces, a trailing separator no empty last
 // piece ("a,b," gives {"a", "b"}, "a,,b" gives {"a", "", "b"}).
 std::vector<std::string> SplitString(const std::string& text, char sep);
+
+// The int that is the whole of `text` (as std::stoi reads it: leading blanks and a sign allowed, nothing after
+// it); nullopt for anything else (empty, trailing characters, out of range).
+std::optional<int> ParseInt(const std::string& text);
+
+// Two ints joined by `sep` ("3:7", "2/5"), each the whole of its side (ParseInt); nullopt otherwise.
+std::optional<std::pair<int, int>> ParseIntPair(const std::string& text, char sep);
 
 // 17 significant digits: the double reads back bit for bit (records, command lines of colmap).
 std::string FormatExact(double value);

@@ -21,6 +21,21 @@ TEST(Strings, SplitKeepsInnerEmptyPiecesButNoTrailingOne) {
   EXPECT_EQ(SplitString(JoinStrings({"x y", "z"}, "\t"), '\t'), (std::vector<std::string>{"x y", "z"}));
 }
 
+TEST(Strings, WholeIntsAndPairsOfThem) {
+  EXPECT_EQ(ParseInt("42"), 42);
+  EXPECT_EQ(ParseInt("-1"), -1);
+  EXPECT_EQ(ParseInt(""), std::nullopt);
+  EXPECT_EQ(ParseInt("4x"), std::nullopt);
+  EXPECT_EQ(ParseInt("x"), std::nullopt);
+  EXPECT_EQ(ParseInt("99999999999"), std::nullopt);
+  EXPECT_EQ(ParseIntPair("3:7", ':'), std::make_pair(3, 7));
+  EXPECT_EQ(ParseIntPair("2/5", '/'), std::make_pair(2, 5));
+  EXPECT_EQ(ParseIntPair("2/5", ':'), std::nullopt);
+  EXPECT_EQ(ParseIntPair(":5", ':'), std::nullopt);
+  EXPECT_EQ(ParseIntPair("3:", ':'), std::nullopt);
+  EXPECT_EQ(ParseIntPair("3:5:7", ':'), std::nullopt);
+}
+
 TEST(Strings, ExactNumbersReadBackBitForBit) {
   for (const double value : {0.1, 1.0 / 3.0, 2.5, 1e-300, 123456789.123456789, -0.0}) {
     EXPECT_EQ(std::stod(FormatExact(value)), value) << FormatExact(value);

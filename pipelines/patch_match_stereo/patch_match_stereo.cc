@@ -47,14 +47,8 @@ std::vector<int> ParseGpuIndices(const std::string& text) {
   for (std::string item : SplitString(text, ',')) {
     item.erase(0, item.find_first_not_of(" \t"));
     item.erase(item.find_last_not_of(" \t") + 1);
-    size_t used = 0;
-    int value = -2;
-    try {
-      value = std::stoi(item, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    MVS2_CHECK(!item.empty() && used == item.size() && value >= -1,
+    const int value = ParseInt(item).value_or(-2);
+    MVS2_CHECK(value >= -1,
                "patch_match_stereo: --PatchMatchStereo.gpu_index must be -1, a GPU index or a comma-separated list "
                "of them, got '" << text << "'");
     indices.push_back(value);
@@ -73,20 +67,9 @@ std::string FormatNumber(double value) {
 }  // namespace
 
 std::pair<int, int> ParseImageRange(const std::string& text) {
-  const size_t colon = text.find(':');
-  int first = -1, last = -1;
-  bool ok = colon != std::string::npos;
-  if (ok) {
-    try {
-      size_t used_a = 0, used_b = 0;
-      const std::string a = text.substr(0, colon), b = text.substr(colon + 1);
-      first = std::stoi(a, &used_a);
-      last = std::stoi(b, &used_b);
-      ok = used_a == a.size() && used_b == b.size() && !a.empty() && !b.empty();
-    } catch (const std::exception&) {
-      ok = false;
-    }
-  }
+  const std::optional<std::pair<int, int>> range = ParseIntPair(text, ':');
+  const bool ok = range.has_value();
+  const int first = ok ? range->first : -1, last = ok ? range->second : -1;
   MVS2_CHECK(ok && first >= 0 && first < last,
              "patch_match_stereo: --image_range must be A:B with 0 <= A < B (references A to B-1), got '" << text
                                                                                                          << "'");

@@ -42,19 +42,9 @@ void StereoFusionOptions::Check() const {
 }
 
 std::pair<int, int> ParseTile(const std::string& text) {
-  const size_t slash = text.find('/');
-  int index = 0, count = 0;
-  bool ok = slash != std::string::npos && slash > 0 && slash + 1 < text.size();
-  if (ok) {
-    try {
-      size_t used_a = 0, used_b = 0;
-      index = std::stoi(text.substr(0, slash), &used_a);
-      count = std::stoi(text.substr(slash + 1), &used_b);
-      ok = used_a == slash && used_b == text.size() - slash - 1;
-    } catch (const std::exception&) {
-      ok = false;
-    }
-  }
+  const std::optional<std::pair<int, int>> tile = ParseIntPair(text, '/');
+  const bool ok = tile.has_value();
+  const int index = ok ? tile->first : 0, count = ok ? tile->second : 0;
   MVS2_CHECK(ok && index >= 1 && index <= count,
              "stereo_fusion: --tile must be I/N with 1 <= I <= N (tile I of N), got '" << text << "'");
   return {index, count};
