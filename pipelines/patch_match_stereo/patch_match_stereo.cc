@@ -337,19 +337,27 @@ std::string AdaptToScene(const std::string& ws, const std::string& weights, cons
 }
 
 // Grey images of the workspace at their views' sizes for the photometric refinement, the last `capacity` kept
-// (a reference and its neighbours are mostly the previous reference's too).
+// (a reference and its neighbours are mostly the previous reference's too). The images the network decodes are
+// put here as it reads them, so that the refinement decodes only those the network took from its feature cache.
 class GreyCache {
  public:
   GreyCache(std::string workspace, size_t capacity) : workspace_(std::move(workspace)), capacity_(capacity) {}
+  void Put(int v, const RgbImage& image) {
+    for (auto it = entries_.begin(); it != entries_.end(); ++it) {
+      if (it->first != v) continue;
+      entries_.erase(it);
+      break;
+    }
+    entries_.emplace_front(v, network::GreyFromRgb(image.data().data(), image.width(), image.height()));
+    while (entries_.size() > capacity_) entries_.pop_back();
+  }
   const std::vector<float>& Get(const ViewSet& views, int v) {
     for (auto it = entries_.begin(); it != entries_.end(); ++it) {
       if (it->first != v) continue;
       entries_.splice(entries_.begin(), entries_, it);
       return entries_.front().second;
     }
-    const RgbImage image = LoadImage((fs::path(workspace_) / "images" / views[v].name).string(), views[v].camera);
-    entries_.emplace_front(v, network::GreyFromRgb(image.data().data(), image.width(), image.height()));
-    while (entries_.size() > capacity_) entries_.pop_back();
+    Put(v, LoadImage((fs::path(workspace_) / "images" / views[v].name).string(), views[v].camera));
     return entries_.front().second;
   }
 
@@ -718,10 +726,12 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
     network::SceneInference inference(inference_options);
 
     if (!raw_todo.empty()) {
-      const network::ImageLoader images = [&](int v) {
-        return LoadImage((fs::path(ws) / "images" / views[v].name).string(), views[v].camera);
-      };
       GreyCache grey_cache(ws, 2 * options.refine_views + 2);
+      const network::ImageLoader images = [&](int v) {
+        RgbImage image = LoadImage((fs::path(ws) / "images" / views[v].name).string(), views[v].camera);
+        if (options.refine_views > 0) grey_cache.Put(v, image);
+        return image;
+      };
       network::DepthRefinementStats refinement;
       inference.PredictRaw(views, raw_todo, images, [&](int v, network::RawViewDepth&& result) {
         const std::string& name = views[v].name;
