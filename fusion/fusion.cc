@@ -26,6 +26,8 @@ void FusionOptions::Check() const {
   MVS2_CHECK(max_normal_error > 0 && max_normal_error <= 180,
              "fusion option max_normal_error must be in (0, 180] degrees, got " << max_normal_error);
   MVS2_CHECK(min_confidence >= 0, "fusion option min_confidence must not be negative, got " << min_confidence);
+  MVS2_CHECK(two_view_min_confidence >= 0,
+             "fusion option two_view_min_confidence must not be negative, got " << two_view_min_confidence);
   MVS2_CHECK(skip_clipped_margin >= 0 && skip_clipped_margin < 128,
              "fusion option skip_clipped_margin must be in [0, 128) grey levels, got " << skip_clipped_margin);
   MVS2_CHECK(skip_flat_std >= 0, "fusion option skip_flat_std must not be negative, got " << skip_flat_std);
@@ -77,6 +79,7 @@ struct PixelData {
   float depth = 0;
   int16_t normal[3] = {0, 0, 0};
   uint8_t rgb[3] = {0, 0, 0};
+  uint8_t confident = 0;  // confidence >= two_view_min_confidence (FusionOptions)
 };
 static_assert(sizeof(PixelData) == 16, "one neighbour lookup reads 16 bytes");
 constexpr double kNormalScale = 32767.0;
@@ -194,6 +197,8 @@ std::unique_ptr<LoadedView> Prepare(const View& view, ViewMaps maps, const Fusio
         if (allowed == 0) d = 0;
       }
       if (d > 0 && options.min_confidence > 0 && m.confidence.data()[i] < options.min_confidence) d = 0;
+      p.confident = d > 0 && options.two_view_min_confidence > 0 && !m.confidence.empty() &&
+                    m.confidence.data()[i] >= options.two_view_min_confidence;
       if (flat_clipped[i]) d = 0;
       p.depth = d;
       if (normals != nullptr) {
@@ -337,6 +342,7 @@ struct Candidate {
   int first_member = 0;  // range in the row's member list
   int num_members = 0;
   int required = 0;     // agreeing views it needs, the reference included (RequiredViews)
+  bool two_view = false;  // kept because two confident views agree (two_view_min_confidence)
   bool own = true;      // its reference pixel lies in the tile's core (always, untiled): output, not only consumed
   Eigen::Vector3f xyz;  // world frame
   Eigen::Vector3f normal;
@@ -537,17 +543,30 @@ void CheckRow(int row, const std::vector<const LoadedView*>& loaded, const std::
   for (size_t a = 0; a < n; ++a) {
     const int count = 1 + w.num_members[a];
     int required = options.min_num_pixels;
+    bool two_view = false;
     if (count < required) {
       // Too few for min_num_pixels: enough for the views that could see the point? Counted from the depths
       // alone (not the consumed masks, which the commit is writing meanwhile), so the result stays independent
       // of timing; only these pixels pay for it.
-      if (!options.adaptive_min_num_pixels || count < 2) continue;
-      required = RequiredViews(options, CountSeeingNeighbors(row, w.cols[a], loaded, transforms, options));
-      if (count < required) continue;
+      if (count < 2) continue;
+      if (options.adaptive_min_num_pixels) {
+        required = RequiredViews(options, CountSeeingNeighbors(row, w.cols[a], loaded, transforms, options));
+      }
+      if (count < required) {
+        // Or two confident views that agree (FusionOptions::two_view_min_confidence).
+        if (!ref.at(row * ref.width + w.cols[a]).confident) continue;
+        const Member* members = &w.members[a * num_slots];
+        for (int m = 0; m < w.num_members[a] && !two_view; ++m) {
+          two_view = loaded[members[m].slot]->at(members[m].pixel).confident;
+        }
+        if (!two_view) continue;
+        required = 2;
+      }
     }
     Candidate candidate;
     candidate.col = w.cols[a];
     candidate.required = required;
+    candidate.two_view = two_view;
     candidate.own = !tile.active || tile.InCore(world_point(row * ref.width + w.cols[a]));
     candidate.first_member = static_cast<int>(out->members.size());
     candidate.num_members = w.num_members[a];
@@ -608,6 +627,7 @@ void CommitBlock(size_t view_index, int row0, std::vector<RowCandidates>& rows, 
       if (!options.bounding_box.isEmpty() && !options.bounding_box.contains(candidate.xyz.cast<double>())) {
         continue;
       }
+      if (candidate.two_view) ++stats->num_two_view_points;
       std::sort(point_views->begin(), point_views->end());
       cloud->Add(candidate.xyz, candidate.normal, candidate.rgb, point_views->data(), point_views->size());
       if (keys != nullptr) {

@@ -72,6 +72,13 @@ struct FusionOptions {
   double skip_flat_std = 3.0;
   // Pixels whose confidence map value is below this are not fused (0 disables; needs confidence maps).
   float min_confidence = 0.0f;
+  // Where fewer views agree on a point than min_num_pixels (after adaptive_min_num_pixels) asks for, two suffice
+  // when the reference pixel and an agreeing neighbour pixel both have at least this confidence (0 disables).
+  // The third view is a guard against the chance agreement of two wrong depths, which is most likely where the
+  // network itself was unsure (flat, dark or repetitive regions); two confident views that agree are rarely both
+  // wrong. Surfaces that only two views get right (grazing walls, the edges of a capture) are kept. Views
+  // without a confidence map have no confident pixel.
+  float two_view_min_confidence = 0.0f;
   // Points outside this box are dropped (an empty box, the default, keeps everything).
   Eigen::AlignedBox3d bounding_box;
   // Tiled fusion: only the points of this tile (FusionTile); inactive = the whole scene.
@@ -93,7 +100,7 @@ struct ViewMaps {
   DepthMap depth;
   NormalMap normals;    // camera frame, facing the camera; empty: the normal test is skipped for this view
   RgbImage image;       // colours of the points; empty: black
-  DepthMap confidence;  // used with min_confidence
+  DepthMap confidence;  // used with min_confidence and two_view_min_confidence
   Mask mask;            // zero = never fused (user masks, occlusion masks); empty: everything allowed
 };
 
@@ -110,6 +117,7 @@ struct FusionStats {
   size_t max_cached_views = 0;
   size_t num_views_outside_tile = 0;  // views skipped because they cannot see the tile's region
   size_t num_overlap_points = 0;      // points of the tile's overlap: fused for their pixels, not output
+  size_t num_two_view_points = 0;     // points kept because two confident views agree (two_view_min_confidence)
   double seconds = 0.0;
   // Where the time went: loading maps (loader and preparation), the parallel checks, the serial commits.
   double load_seconds = 0.0;

@@ -254,6 +254,46 @@ TEST(Fusion, MissingDepthInTheOtherViewsDoesNotLowerTheBar) {
   EXPECT_LT(kept, agreed_by_two / 20) << kept << " of " << agreed_by_two;
 }
 
+TEST(Fusion, TwoConfidentViewsSuffice) {
+  // As above, only views 0 and 1 keep their depth; both are confident (0.9) in the left half of their maps only.
+  Scene scene = MakeScene(8);
+  for (size_t v = 2; v < scene.maps.size(); ++v) std::fill(scene.maps[v].depth.data().begin(), scene.maps[v].depth.data().end(), 0.0f);
+  FusionOptions two;
+  two.min_num_pixels = 2;
+  const size_t agreed_by_two = FuseDepthMaps(scene.views, LoaderFor(scene), two).size();
+  FusionOptions options;
+  options.two_view_min_confidence = 0.5f;
+  // Without confidence maps no pixel is confident: the bar stays at min_num_pixels.
+  const size_t without_maps = FuseDepthMaps(scene.views, LoaderFor(scene), FusionOptions()).size();
+  EXPECT_EQ(FuseDepthMaps(scene.views, LoaderFor(scene), options).size(), without_maps);
+  for (ViewMaps& maps : scene.maps) {
+    maps.confidence.Resize(kWidth, kHeight, 0.1f);
+    for (int r = 0; r < kHeight; ++r)
+      for (int c = 0; c < kWidth / 2; ++c) maps.confidence.at(r, c) = 0.9f;
+  }
+  FusionStats stats;
+  const std::vector<FusedPoint> points = FuseDepthMaps(scene.views, LoaderFor(scene), options, &stats).ToPoints();
+  size_t two_view = 0;
+  for (const FusedPoint& p : points) {
+    EXPECT_LT(SurfaceDistance(p.xyz.cast<double>()), 0.02) << p.xyz.transpose();
+    if (p.visibility.size() != 2) continue;
+    ++two_view;
+    // Both of its pixels are in the confident half of their view (a pixel of rounding at the border).
+    for (uint32_t v : p.visibility) {
+      const Eigen::Vector2i cr = ImagePointToMapPixel(scene.views[v].camera.project(scene.views[v].pose.apply(p.xyz.cast<double>())));
+      EXPECT_LE(cr.x(), kWidth / 2) << "view " << v << " " << p.xyz.transpose();
+    }
+  }
+  EXPECT_EQ(stats.num_two_view_points, two_view);
+  EXPECT_GT(two_view, agreed_by_two / 5) << two_view << " of " << agreed_by_two;
+  EXPECT_GT(points.size(), 10 * (without_maps + 1)) << without_maps;
+  // The threshold is a lower bound on both pixels: above every confidence, nothing changes.
+  options.two_view_min_confidence = 0.95f;
+  EXPECT_EQ(FuseDepthMaps(scene.views, LoaderFor(scene), options).size(), without_maps);
+  options.two_view_min_confidence = -1.0f;
+  EXPECT_THROW(options.Check(), Error);
+}
+
 TEST(Fusion, WrongRegionSeenByOneViewDoesNotAppear) {
   Scene scene = MakeScene(8);
   ViewMaps& maps = scene.maps[0];

@@ -46,6 +46,10 @@ int RunStereoFusionCommand(int argc, char** argv) {
      "... and flat: standard deviation at most this many grey levels (0 = off)")
     ("StereoFusion.min_confidence", po::value(&f.min_confidence)->default_value(f.min_confidence),
      "skip pixels below this network confidence (stereo/confidence_maps); 0 = off")
+    ("StereoFusion.two_view_min_confidence",
+     po::value(&f.two_view_min_confidence)->default_value(f.two_view_min_confidence),
+     "where fewer views agree than min_num_pixels asks for, two suffice when both pixels have at least this "
+     "network confidence (stereo/confidence_maps; none there: no pixel is); 0 = off")
     ("StereoFusion.use_occlusion_maps", po::value(&options.use_occlusion_maps)->default_value(true),
      "skip pixels marked occluded in stereo/occlusion_maps when present")
     ("StereoFusion.sor_neighbors", po::value(&filters.sor_neighbors)->default_value(filters.sor_neighbors),
@@ -70,6 +74,9 @@ int RunStereoFusionCommand(int argc, char** argv) {
   std::cout << "stereo_fusion: " << summary.num_points << " points from " << summary.num_images << " images ("
             << summary.skipped.size() << " skipped, " << summary.stats.num_fused_pixels << " of "
             << summary.stats.num_valid_pixels << " valid pixels fused";
+  if (summary.stats.num_two_view_points > 0) {
+    std::cout << ", " << summary.stats.num_two_view_points << " points from two confident views";
+  }
   if (summary.num_points != summary.num_points_before_filters) {
     std::cout << ", " << summary.num_points_before_filters << " before filtering";
   }

@@ -15,6 +15,12 @@ QualityPreset GetQualityPreset(const std::string& name) {
   // these maps come from their depth, noisier than those colmap's patch match estimates, which its default of 10
   // degrees is made for: 20 kept 1.8-2.2x the points on the Middlebury rings at the same fraction in their boxes.
   preset.fusion.max_normal_error = 20.0;
+  // Two views that agree suffice where both pixels have network confidence 0.7 (FusionOptions'
+  // two_view_min_confidence): on the same maps it kept 1.7x (temple) and 2.5x (dino) the points inside the
+  // Middlebury boxes at the same fraction (97.1% and 99.9%), and raised every rendered scene's F-score at 1%; a
+  // plain min_num_pixels 2 raises recall more but puts only 94% of temple's points in its box, and thresholds of
+  // 0.3 / 0.5 / 0.9 gave 95.5% / 96.4% / 97.6% there (docs/BENCHMARKS.md, "Quality").
+  preset.fusion.two_view_min_confidence = 0.7f;
   if (name == "fast") {
     preset.max_image_size = 800;
     preset.num_depths = 64;

@@ -343,6 +343,7 @@ std::vector<Pipeline::Stage> Pipeline::BuildStages(const std::string& fingerprin
                      {"max_depth_error", FormatExact(p.fusion.max_depth_error)},
                      {"max_normal_error", FormatExact(p.fusion.max_normal_error)},
                      {"min_confidence", FormatExact(p.fusion.min_confidence)},
+                     {"two_view_min_confidence", FormatExact(p.fusion.two_view_min_confidence)},
                      {"sor_neighbors", std::to_string(p.filters.sor_neighbors)},
                      {"sor_std_ratio", FormatExact(p.filters.sor_std_ratio)},
                      {"voxel_size", FormatExact(p.filters.voxel_size)},

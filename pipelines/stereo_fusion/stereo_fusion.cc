@@ -185,7 +185,7 @@ std::string TileKey(const StereoFusionOptions& options, const fusion::FusionOpti
       << f.min_num_pixels << " " << f.adaptive_min_num_pixels << " " << FormatExact(f.max_reproj_error) << " "
       << FormatExact(f.max_depth_error) << " " << FormatExact(f.max_normal_error) << " "
       << FormatExact(f.skip_clipped_margin) << " " << FormatExact(f.skip_flat_std) << " "
-      << FormatExact(f.min_confidence) << " box";
+      << FormatExact(f.min_confidence) << " " << FormatExact(f.two_view_min_confidence) << " box";
   if (!f.bounding_box.isEmpty()) {
     for (int k = 0; k < 3; ++k) {
       key << " " << FormatExact(f.bounding_box.min()[k]) << " " << FormatExact(f.bounding_box.max()[k]);
@@ -282,8 +282,11 @@ StereoFusionSummary RunStereoFusion(const StereoFusionOptions& options) {
                                            : NormalsFromDepth(maps.depth, views[v].camera);
     const std::string image_path = (fs::path(workspace) / "images" / name).string();
     maps.image = colmap::ReadImage(image_path);
-    if (fusion_options.min_confidence > 0) {
-      maps.confidence = colmap::ReadDepthMap((fs::path(workspace) / "stereo" / "confidence_maps" / (name + ".bin")).string());
+    const std::string confidence_path = (fs::path(workspace) / "stereo" / "confidence_maps" / (name + ".bin")).string();
+    // min_confidence needs the map; two_view_min_confidence only finds no confident pixel without it (COLMAP's
+    // own workspaces have none).
+    if (fusion_options.min_confidence > 0 || (fusion_options.two_view_min_confidence > 0 && fs::exists(confidence_path))) {
+      maps.confidence = colmap::ReadDepthMap(confidence_path);
     }
     const std::string occlusion_path = (fs::path(workspace) / "stereo" / "occlusion_maps" / (name + ".bin")).string();
     if (!options.mask_path.empty()) {
