@@ -7,7 +7,7 @@
 #   OUT     becomes a COLMAP dense workspace: OUT/fused.ply (+ .vis), OUT/report.html, OUT/sparse, OUT/stereo.
 #
 # Useful options (docs/PIPELINE.md has them all):
-#   --quality fast       a first look in a few minutes (800 px images, 64 depth planes, no refinement)
+#   --quality fast       a first look in a few minutes (800 px images, 64 depth planes, local refinement against 1 view)
 #   --quality high       2400 px images, 128 planes, refinement against 4 views (slowest, most complete)
 #   --mesh               also OUT/meshed-poisson.ply (colmap poisson_mesher)
 #   --matcher sequential photos taken along a path (video frames): match each with its successors only

@@ -25,7 +25,12 @@ QualityPreset GetQualityPreset(const std::string& name) {
     preset.max_image_size = 800;
     preset.num_depths = 64;
     preset.num_views = 0;
-    preset.fusion.min_num_pixels = 2;
+    // The local refinement against one view only, no wide search: on the rendered scenes F at 1% rose by
+    // 0.013-0.051 over none, for about 0.3 s per 640x480 view. min_num_pixels 3 with the two confident views
+    // instead of a plain 2: the same F within 0.03, and 96.2% of temple's points in its box instead of 93.9%.
+    preset.refine_views = 1;
+    preset.refine_wide = 0;
+    preset.fusion.min_num_pixels = 3;
   } else if (name == "default") {
     preset.max_image_size = 1600;
     preset.num_depths = 96;
