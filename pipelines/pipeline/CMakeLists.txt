@@ -42,6 +42,7 @@ mvs2_library(mvs2_pipeline
   SOURCES
     dense_stages.cc
     input_stages.cc
+    memory_plan.cc
     pipeline.cc
     presets.cc
     report.cc
@@ -65,6 +66,10 @@ if(MVS2_BUILD_TESTS)
     SOURCES
       report_test.cc
     LIBS mvs2_pipeline mvs2_synth)
+  mvs2_test(memory_plan_test
+    SOURCES
+      memory_plan_test.cc
+    LIBS mvs2_pipeline)
   # Runs the real mvs2-pipeline binary; writes its own small checkpoint (network/checkpoint.h).
   mvs2_test(pipeline_test
     SOURCES

@@ -1,10 +1,12 @@
 // The stages that make the dense result: depth (the network), fusion, mesh (colmap poisson_mesher), report.
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <optional>
 
 #include "colmap_plugin/colmap_runner.h"
+#include "colmap_plugin/sparse_model.h"
 #include "core/error.h"
 #include "core/file_io.h"
 #include "core/strings.h"
@@ -52,8 +54,83 @@ PatchMatchStereoOptions Pipeline::DepthSettings() const {
   return pms;
 }
 
+MemoryPlan Pipeline::PlanStageMemory() const {
+  SceneSize scene;
+  scene.num_images = std::max<int>(1, static_cast<int>(summary_.registered_images.size()));
+  scene.pixels = ViewPixels();
+  const fs::path model = colmap::ResolveSparseModelPath((fs::path(out_) / "sparse").string());
+  const auto file_bytes = [&](const std::string& name) {
+    std::error_code ec;
+    for (const char* ext : {".bin", ".txt"}) {
+      const fs::path path = model / (name + ext);
+      if (fs::is_regular_file(path, ec)) return static_cast<double>(fs::file_size(path, ec));
+    }
+    return 0.0;
+  };
+  scene.images_file_bytes = file_bytes("images");
+  scene.points_file_bytes = file_bytes("points3D");
+  const QualityPreset& p = settings_.preset;
+  scene.num_depths = p.num_depths;
+  scene.num_views = p.num_views;
+  scene.refine_views = p.refine_views;
+  scene.refine_wide = p.refine_wide;
+  scene.network_budget_gb = options_.memory_budget_gb;
+  scene.min_num_pixels = p.fusion.min_num_pixels;
+  return PlanMemory(scene, GetMemoryBudget(options_.max_memory_gb));
+}
+
+void Pipeline::RunDepthInChunks(const MemoryPlan& plan, StageRecord* record) {
+  // As the Slurm executor's job arrays, one after the other: every chunk's photometric maps first, since a
+  // chunk's geometric pass reads those of its sources in other chunks. Each chunk is a whole RunPatchMatchStereo,
+  // so its maps and records are written as it goes and an interrupted run resumes chunk by chunk.
+  PatchMatchStereoOptions pms = DepthSettings();
+  int maps = 0, resumed = 0;
+  std::vector<std::string> skipped, warnings;
+  for (const bool geometric : {false, true}) {
+    for (int c = 0; c < plan.num_chunks; ++c) {
+      const int first = c * plan.chunk_size, last = (c + 1) * plan.chunk_size;
+      pms.image_range = std::to_string(first) + ":" + std::to_string(last);
+      pms.geom_consistency = geometric;
+      log() << "depth: " << (geometric ? "geometric" : "photometric") << " pass, chunk " << c + 1 << "/"
+            << plan.num_chunks << " (references " << first << " to " << last - 1 << ")" << std::endl;
+      const PatchMatchStereoSummary result = RunPatchMatchStereo(pms);
+      if (geometric) {
+        maps += result.num_images;
+        resumed += result.num_resumed;
+      }
+      // Every chunk reports the skipped images of the whole workspace.
+      if (!geometric && c == 0) skipped = result.skipped;
+      for (const std::string& warning : result.warnings) {
+        if (std::find(warnings.begin(), warnings.end(), warning) == warnings.end()) warnings.push_back(warning);
+      }
+    }
+  }
+  for (const std::string& name : skipped) Note("no depth map for " + name);
+  for (const std::string& warning : warnings) Note("depth: " + warning);
+  record->results["depth_maps"] = std::to_string(maps);
+  record->results["detail"] = std::to_string(maps) + " depth maps in " + std::to_string(plan.num_chunks) +
+                              " chunks of " + std::to_string(plan.chunk_size) +
+                              (resumed > 0 ? " (" + std::to_string(resumed) + " resumed)" : "");
+  summary_.num_depth_maps = maps;
+}
+
 void Pipeline::RunDepthStage(StageRecord* record) {
   PrepareDepthMaps(record->options);
+  if (LocalExecutor()) {
+    const MemoryPlan plan = PlanStageMemory();
+    summary_.memory.push_back(plan.DepthLine());
+    log() << plan.DepthLine() << std::endl;
+    if (plan.depth_chunked()) {
+      if (options_.adapt_iters == 0) {
+        Note(plan.DepthLine());
+        RunDepthInChunks(plan, record);
+        return;
+      }
+      // Chunks refuse adaptation (it adapts the weights on the whole scene once).
+      Note("depth in one process although it may not fit in memory: --adapt_iters adapts the network on the "
+           "whole scene, which chunks cannot do");
+    }
+  }
   // After Slurm's chunks every map is there from the same inputs: this only checks and resumes them.
   const PatchMatchStereoSummary result = RunPatchMatchStereo(DepthSettings());
   for (const std::string& skipped : result.skipped) Note("no depth map for " + skipped);
@@ -83,7 +160,50 @@ StereoFusionOptions Pipeline::FusionSettings() {
   return fusion;
 }
 
+void Pipeline::RunFusionInTiles(const MemoryPlan& plan, StageRecord* record) {
+  // As the Slurm executor's fusion tiles and merge job, one after the other: the tiles unfiltered, the filters
+  // (which need the whole cloud) over the merged one. The tiles are intermediate files: those of an earlier
+  // partition are removed first, and all of them once merged.
+  const StereoFusionOptions fusion = FusionSettings();
+  const fs::path tiles_dir = fs::path(out_) / "fusion_tiles";
+  RemoveAll(tiles_dir);
+  for (int t = 1; t <= plan.num_tiles; ++t) {
+    StereoFusionOptions tile = fusion;
+    tile.output_path.clear();  // fusion_tiles/tile-I-of-N.ply
+    tile.filters = fusion::PointFilterOptions();
+    tile.tile_index = t;
+    tile.num_tiles = plan.num_tiles;
+    const StereoFusionSummary result = RunStereoFusion(tile);
+    log() << "fusion: tile " << t << "/" << plan.num_tiles << ": " << result.num_points << " points, "
+          << result.num_images - result.stats.num_views_outside_tile << " of " << result.num_images
+          << " views see it" << std::endl;
+  }
+  MergeFusionOptions merge;
+  merge.workspace_path = out_;
+  merge.output_path = fusion.output_path;
+  merge.num_tiles = plan.num_tiles;
+  merge.filters = fusion.filters;
+  const MergeFusionSummary merged = RunMergeFusion(merge);
+  RemoveAll(tiles_dir);
+  if (merged.num_points == 0) Note("the fusion kept no points: the depth maps do not agree across views");
+  record->results["points"] = std::to_string(merged.num_points);
+  record->results["detail"] = std::to_string(merged.num_points) + " points from " + std::to_string(merged.num_tiles) +
+                              " tiles" + (settings_.bbox.isEmpty() ? "" : " inside the box") +
+                              (options_.mask_path.empty() ? "" : ", masked");
+  summary_.num_points = merged.num_points;
+}
+
 void Pipeline::RunFusionStage(StageRecord* record) {
+  if (!merge_tiles_ && LocalExecutor()) {
+    const MemoryPlan plan = PlanStageMemory();
+    summary_.memory.push_back(plan.FusionLine());
+    log() << plan.FusionLine() << std::endl;
+    if (plan.fusion_tiled()) {
+      Note(plan.FusionLine());
+      RunFusionInTiles(plan, record);
+      return;
+    }
+  }
   StereoFusionOptions fusion = FusionSettings();
   if (merge_tiles_) {
     // The Slurm jobs fused the tiles (stereo_fusion --tile I/N): merged here into the one-process cloud.

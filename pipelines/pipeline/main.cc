@@ -1,5 +1,6 @@
 // `mvs2-pipeline IMAGES OUT [options]`: photos in, a COLMAP dense workspace with fused.ply and report.html out.
 #include <array>
+#include <cmath>
 #include <cstdlib>
 #include <exception>
 #include <iostream>
@@ -59,6 +60,9 @@ int main(int argc, char** argv) {
      "self-supervised fine-tuning steps on this scene before predicting")
     ("memory_budget_gb", po::value(&options.memory_budget_gb)->default_value(options.memory_budget_gb),
      "network memory budget (feature cache, chunked cost volumes)")
+    ("max_memory", po::value<std::string>(),
+     "GB the depth and fusion stages may use (default: MemAvailable, or the cgroup's limit); a scene that does not "
+     "fit runs depth in chunks of references and fusion in tiles (docs/PIPELINE.md, \"Memory\")")
     ("mesh", po::bool_switch(&options.mesh), "also write OUT/meshed-poisson.ply (colmap poisson_mesher)")
     ("threads", po::value(&options.num_threads)->default_value(options.num_threads), "-1 = all cores")
     ("camera_model", po::value(&options.camera_model)->default_value(options.camera_model), "COLMAP camera model for SfM")
@@ -124,6 +128,15 @@ int main(int argc, char** argv) {
   SetIfGiven(vm, "refine_wide", &options.refine_wide);
   SetIfGiven(vm, "min_num_pixels", &options.min_num_pixels);
   SetIfGiven(vm, "min_free_space_gb", &options.min_free_space_gb);
+  if (vm.count("max_memory")) {
+    const std::string text = vm["max_memory"].as<std::string>();
+    char* end = nullptr;
+    const double gb = std::strtod(text.c_str(), &end);
+    if (text.empty() || end == nullptr || *end != '\0' || !std::isfinite(gb) || gb <= 0) {
+      return Fail("--max_memory '" + text + "': expected a positive number of GB (e.g. 8 or 0.5)", 2);
+    }
+    options.max_memory_gb = gb;
+  }
   if (single_camera != 0 && single_camera != 1) return Fail("--single_camera must be 0 or 1", 2);
   if (vm.count("bbox")) {
     const std::string text = vm["bbox"].as<std::string>();

@@ -46,6 +46,7 @@ std::string FormatPipelineSummary(const PipelineSummary& summary) {
     out << "    " << std::left << std::setw(10) << stage.name << std::setw(8) << (stage.ran ? "ran" : "skipped")
         << std::right << std::setw(12) << Progress::FormatDuration(stage.seconds) << "  " << stage.detail << "\n";
   }
+  for (const std::string& line : summary.memory) out << "  " << line << "\n";
   if (!summary.slurm.empty()) {
     out << "  slurm:\n";
     for (const std::string& line : summary.slurm) out << "    " << line << "\n";

@@ -45,6 +45,10 @@ struct PipelineOptions {
   int adapt_iters = 0;
   // Memory budget of the network in GB (feature cache, chunked cost volumes).
   double memory_budget_gb = 4.0;
+  // The memory the depth and fusion stages may use, in GB; unset = MemAvailable (or the cgroup's limit, when
+  // tighter). The local executor estimates each stage's need against it and, when the scene does not fit, runs
+  // depth in chunks of references and fusion in tiles, in this process (docs/PIPELINE.md, "Memory").
+  std::optional<double> max_memory_gb;
   // Also run colmap poisson_mesher.
   bool mesh = false;
   // -1 = all cores.
@@ -123,6 +127,8 @@ struct PipelineSummary {
   std::vector<std::string> registered_images;
   std::vector<std::string> dropped_images;  // not registered by SfM
   std::vector<std::string> notes;           // warnings and notes, also in the report
+  // The local executor's memory plan of the stages that ran: estimate against budget, and the path chosen.
+  std::vector<std::string> memory;
   int num_masks = 0;                        // registered photos with a mask (--mask_path)
   int num_depth_maps = 0;
   size_t num_points = 0;

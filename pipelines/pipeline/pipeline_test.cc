@@ -674,6 +674,78 @@ TEST_F(PipelineTest, ABoundingBoxCropsTheFusion) {
 }
 
 // The one test with the real SfM: raw images of a small ring, plus one image that cannot be registered.
+// A budget the scene does not fit in: the local executor runs depth in chunks of references (both passes) and
+// fusion in tiles merged into fused.ply, and the cloud is the one-process cloud, byte for byte (the chunks' maps
+// are the one process's, and the tiles merge into its order: docs/PIPELINE.md, "Chunks and tiles"). The stage
+// records do not depend on the path, so a run under another budget resumes them.
+TEST_F(PipelineTest, ASceneOverTheMemoryBudgetRunsInChunksAndTilesToTheSameCloud) {
+  test::TempDir tmp;
+  const test::CommandResult whole = FromSparseTrained(tmp / "whole", "");
+  ASSERT_EQ(whole.exit_code, 0) << whole.output;
+  EXPECT_NE(whole.output.find("memory: depth needs about"), std::string::npos) << whole.output;
+  EXPECT_EQ(whole.output.find("chunked path"), std::string::npos) << whole.output;
+
+  const std::string out = tmp / "chunked";
+  const test::CommandResult chunked = FromSparseTrained(out, "--max_memory 0.01");
+  ASSERT_EQ(chunked.exit_code, 0) << chunked.output;
+  const std::regex depth_line(R"(memory: depth needs about [0-9.]+ GB in one process, the budget is 0.010 GB )"
+                              R"(\(--max_memory\): chunked path, ([0-9]+) chunks of ([0-9]+) references)");
+  std::smatch match;
+  ASSERT_TRUE(std::regex_search(chunked.output, match, depth_line)) << chunked.output;
+  const int num_chunks = std::stoi(match[1].str()), chunk_size = std::stoi(match[2].str());
+  EXPECT_GE(num_chunks, 2);
+  EXPECT_GE(num_chunks * chunk_size, 6);
+  const std::regex fusion_line(R"(memory: fusion needs about [0-9.]+ GB in one process, the budget is 0.010 GB )"
+                               R"(\(--max_memory\): chunked path, ([0-9]+) tiles merged into fused.ply)");
+  ASSERT_TRUE(std::regex_search(chunked.output, match, fusion_line)) << chunked.output;
+  const int num_tiles = std::stoi(match[1].str());
+  EXPECT_GE(num_tiles, 2);
+  // Both passes ran chunk by chunk, every tile was fused, and the summary says so.
+  for (int c = 1; c <= num_chunks; ++c) {
+    for (const char* pass : {"photometric", "geometric"}) {
+      const std::string line = std::string("depth: ") + pass + " pass, chunk " + std::to_string(c) + "/" +
+                               std::to_string(num_chunks);
+      EXPECT_NE(chunked.output.find(line), std::string::npos) << line << "\n" << chunked.output;
+    }
+  }
+  EXPECT_LT(chunked.output.find("depth: photometric pass, chunk " + std::to_string(num_chunks)),
+            chunked.output.find("depth: geometric pass, chunk 1/"));
+  EXPECT_NE(chunked.output.find("6 depth maps in " + std::to_string(num_chunks) + " chunks"), std::string::npos)
+      << chunked.output;
+  EXPECT_NE(chunked.output.find("fusion: tile " + std::to_string(num_tiles) + "/" + std::to_string(num_tiles)),
+            std::string::npos)
+      << chunked.output;
+  EXPECT_NE(chunked.output.find("from " + std::to_string(num_tiles) + " tiles"), std::string::npos) << chunked.output;
+  EXPECT_FALSE(fs::exists(out + "/fusion_tiles")) << "the tiles are intermediate";
+
+  const std::string points = ReadBytes(tmp / "whole/fused.ply");
+  ASSERT_GT(points.size(), 1000u);
+  EXPECT_TRUE(points == ReadBytes(out + "/fused.ply")) << "the chunked cloud differs from the one-process cloud";
+  EXPECT_TRUE(ReadBytes(tmp / "whole/fused.ply.vis") == ReadBytes(out + "/fused.ply.vis"));
+  for (const char* map : {"depth_maps/0001.png.geometric.bin", "depth_maps/0004.png.photometric.bin",
+                          "normal_maps/0006.png.geometric.bin", "occlusion_maps/0003.png.bin"}) {
+    EXPECT_TRUE(ReadBytes(tmp / ("whole/stereo/" + std::string(map))) == ReadBytes(out + "/stereo/" + map)) << map;
+  }
+
+  // Resume: the records are the one-process records, so a run without the budget skips every stage.
+  const test::CommandResult rerun = FromSparseTrained(out, "");
+  ASSERT_EQ(rerun.exit_code, 0) << rerun.output;
+  EXPECT_NE(rerun.output.find("depth: done before, skipped"), std::string::npos) << rerun.output;
+  EXPECT_NE(rerun.output.find("fusion: done before, skipped"), std::string::npos) << rerun.output;
+}
+
+TEST_F(PipelineTest, ABadMaxMemoryIsRejected) {
+  test::TempDir tmp;
+  for (const char* bad : {"--max_memory 0", "--max_memory=-2", "--max_memory abc", "--max_memory 1GB",
+                          "--max_memory nan", "--max_memory inf"}) {
+    const test::CommandResult result = FromSparse(Scene("images"), tmp / "out", bad);
+    SCOPED_TRACE(bad);
+    ExpectOneLineError(result, "--max_memory");
+    EXPECT_NE(result.output.find("expected a positive number of GB"), std::string::npos) << result.output;
+    EXPECT_FALSE(fs::exists(tmp / "out")) << "rejected before any work";
+  }
+}
+
 TEST_F(PipelineTest, RealSfmFromRawImagesNamesTheImageItCannotRegister) {
   test::TempDir tmp;
   WriteRingScene(tmp / "scene", 480, 360, 2);

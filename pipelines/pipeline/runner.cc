@@ -3,6 +3,7 @@
 #include <sys/resource.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <iomanip>
 #include <memory>
@@ -81,6 +82,10 @@ void Pipeline::CheckOptions() {
   p.filters.Check();
   MVS2_CHECK(o.executor == "local" || o.executor == "slurm",
              "--executor must be local or slurm, got '" << o.executor << "'");
+  if (o.max_memory_gb) {
+    MVS2_CHECK(std::isfinite(*o.max_memory_gb) && *o.max_memory_gb > 0,
+               "--max_memory must be a positive number of GB, got " << *o.max_memory_gb);
+  }
   MVS2_CHECK(o.slurm_chunk_size >= 1, "--slurm_chunk_size must be at least 1, got " << o.slurm_chunk_size);
   MVS2_CHECK(o.slurm_num_tiles >= 0, "--slurm_num_tiles must be 0 (automatic) or positive, got " << o.slurm_num_tiles);
   MVS2_CHECK(o.slurm_poll_seconds > 0, "--slurm_poll_seconds must be positive, got " << o.slurm_poll_seconds);
@@ -121,6 +126,17 @@ void Pipeline::CheckOptions() {
                                        << b[3] << ", " << b[4] << ", " << b[5] << ")");
     settings_.bbox = Eigen::AlignedBox3d(lo, hi);
   }
+}
+
+double Pipeline::ViewPixels() const {
+  double w = max_width_, h = max_height_;
+  const int max_size = settings_.preset.max_image_size;
+  if (max_size > 0 && std::max(w, h) > max_size) {
+    const double s = max_size / std::max(w, h);
+    w *= s;
+    h *= s;
+  }
+  return w * h;
 }
 
 std::string Pipeline::MasksDir() const {
@@ -255,16 +271,7 @@ std::vector<Pipeline::Stage> Pipeline::BuildStages(const std::string& fingerprin
                     nullptr});
   // Bytes on disk: the undistorted copies and the database; per view of W x H, 10 float maps (depth and normals
   // twice, confidence, occlusion) and the fused points.
-  auto view_pixels = [this]() {
-    double w = max_width_, h = max_height_;
-    const int max_size = settings_.preset.max_image_size;
-    if (max_size > 0 && std::max(w, h) > max_size) {
-      const double s = max_size / std::max(w, h);
-      w *= s;
-      h *= s;
-    }
-    return w * h;
-  };
+  auto view_pixels = [this]() { return ViewPixels(); };
   auto needed = [this](double estimate_gb) {
     return options_.min_free_space_gb ? *options_.min_free_space_gb : estimate_gb;
   };

@@ -17,6 +17,7 @@
 #include "colmap_plugin/colmap_runner.h"
 #include "core/file_io.h"
 #include "pipelines/patch_match_stereo/patch_match_stereo.h"
+#include "pipelines/pipeline/memory_plan.h"
 #include "pipelines/pipeline/pipeline.h"
 #include "pipelines/pipeline/stage_record.h"
 #include "pipelines/stereo_fusion/stereo_fusion.h"
@@ -83,6 +84,15 @@ class Pipeline {
   // OUT/stereo/masks, or "" without --mask_path.
   std::string MasksDir() const;
   void RunAlignStage(StageRecord* record);
+  // Pixels of the largest photo after the undistorter's max_image_size.
+  double ViewPixels() const;
+  // This process runs the stages itself (--executor local), not as a Slurm job or for one.
+  bool LocalExecutor() const { return options_.executor == "local" && options_.slurm_task.empty(); }
+  // The local executor's memory plan of the depth and fusion stages (memory_plan.h), from the workspace's model.
+  MemoryPlan PlanStageMemory() const;
+  // The depth stage as chunks of references (both passes), the fusion stage as tiles then their merge.
+  void RunDepthInChunks(const MemoryPlan& plan, StageRecord* record);
+  void RunFusionInTiles(const MemoryPlan& plan, StageRecord* record);
   void RunDepthStage(StageRecord* record);
   void RunFusionStage(StageRecord* record);
   void RunMeshStage(StageRecord* record);
