@@ -6,7 +6,8 @@
 # are the same bytes. The scenes come with their exact model (--sparse): SfM is not timed here.
 #
 # Usage: bench/run_scale_bench.sh [--docs docs/BENCHMARKS.md] [--sizes "25 50 100"] [--chunk 10]
-#                                 [--width 160 --height 120] [--scene objects --path ring]
+#                                 [--width 160 --height 120] [--scene objects --path ring] [--tiles N]
+# --tiles N: fusion tiles of the Slurm run (--slurm_num_tiles; default 0, one per 4 chunks).
 # Environment: MVS2_BUILD_DIR (default build/), MVS2_BENCH_WORK (default $MVS2_BUILD_DIR/scale_bench),
 # MVS2_THREADS (default 2). Needs slurm-wlm and munge (scripts/install_deps.sh).
 set -euo pipefail
@@ -16,7 +17,7 @@ source "$root/bench/lib.sh"
 build="${MVS2_BUILD_DIR:-$root/build}"
 work="${MVS2_BENCH_WORK:-$build/scale_bench}"
 threads="${MVS2_THREADS:-2}"
-docs="" sizes="25 50 100" chunk=10 width=160 height=120 scene=objects path=ring
+docs="" sizes="25 50 100" chunk=10 tiles=0 width=160 height=120 scene=objects path=ring
 while [ $# -gt 0 ]; do
   case "$1" in
     --docs) docs="$2"; shift 2 ;;
@@ -26,6 +27,7 @@ while [ $# -gt 0 ]; do
     --height) height="$2"; shift 2 ;;
     --scene) scene="$2"; shift 2 ;;
     --path) path="$2"; shift 2 ;;
+    --tiles) tiles="$2"; shift 2 ;;
     *) echo "run_scale_bench: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
@@ -54,12 +56,12 @@ for n in $sizes; do
   t0="$(date +%s.%N)"
   "$pipeline" "${common[0]}" "$dir/local" "${common[@]:1}" > "$dir/local.log" 2>&1
   t1="$(date +%s.%N)"
-  "$pipeline" "${common[0]}" "$dir/slurm" "${common[@]:1}" --executor slurm --slurm_chunk_size "$chunk" \
+  "$pipeline" "${common[0]}" "$dir/slurm" "${common[@]:1}" --executor slurm --slurm_chunk_size "$chunk" --slurm_num_tiles "$tiles" \
     --slurm_poll_seconds 1 > "$dir/slurm.log" 2>&1
   t2="$(date +%s.%N)"
   local_s="$(seconds "$t0" "$t1")" slurm_s="$(seconds "$t1" "$t2")"
   local_peak="$(sed -nE 's/.*peak memory ([0-9.]+) GB \(mvs2-pipeline\).*/\1/p' "$dir/local.log")"
-  chunks="$(sed -n 's/^chunks=//p' "$dir/slurm/.mvs2/slurm/jobs")" tiles="$(sed -n 's/^tiles=//p' "$dir/slurm/.mvs2/slurm/jobs")"
+  chunks="$(sed -n 's/^chunks=//p' "$dir/slurm/.mvs2/slurm/jobs")" num_tiles="$(sed -n 's/^tiles=//p' "$dir/slurm/.mvs2/slurm/jobs")"
   work_s="$(cat "$dir"/slurm/.mvs2/slurm/status/* | awk '{ for (i = 2; i <= NF; i++) { split($i, kv, "="); v[kv[1]] = kv[2] }
              w += v["end"] - v["start"] } END { printf "%.1f", w }')"
   views="$(cat "$dir"/slurm/.mvs2/slurm/results/fusion_tile-*.txt | awk -F= '$1 == "views" { t = $2 } $1 == "views_outside" { o += $2; k++ }
@@ -68,11 +70,11 @@ for n in $sizes; do
   cmp -s "$dir/local/fused.ply" "$dir/slurm/fused.ply" && cmp -s "$dir/local/fused.ply.vis" "$dir/slurm/fused.ply.vis" && same=yes
   points="$(sed -nE 's/^  points: +([0-9]+).*/\1/p' "$dir/local.log")"
   overhead="$(awk -v a="$local_s" -v b="$slurm_s" 'BEGIN { printf "%+.1f", b - a }')"
-  row="| $n | $local_s s | $local_peak GB | $slurm_s s ($overhead s) | $work_s s | $chunks x $chunk | $(peak_of "$dir/slurm" depth_photometric) / $(peak_of "$dir/slurm" depth_geometric) GB | $tiles | $views | $(peak_of "$dir/slurm" fusion_tile) GB | $points | $same |"
+  row="| $n | $local_s s | $local_peak GB | $slurm_s s ($overhead s) | $work_s s | $chunks x $chunk | $(peak_of "$dir/slurm" depth_photometric) / $(peak_of "$dir/slurm" depth_geometric) GB | $num_tiles | $views | $(peak_of "$dir/slurm" fusion_tile) GB | $points | $same |"
   echo "$row"
   rows+="$row"$'\n'
 done
-command="bench/run_scale_bench.sh --sizes \"$sizes\" --chunk $chunk --width $width --height $height --scene $scene --path $path"
+command="bench/run_scale_bench.sh --sizes \"$sizes\" --chunk $chunk --width $width --height $height --scene $scene --path $path --tiles $tiles"
 section="## Scale: local executor against Slurm, chunks and tiles (issue 19)
 
 Rendered scenes (\`mvs2 synth --scene $scene --path $path\`, ${width}x${height}, exact model as \`--sparse\`: SfM not

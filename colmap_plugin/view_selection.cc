@@ -172,7 +172,11 @@ ViewSet MakeViewSet(const Reconstruction& model, const std::vector<std::vector<i
 
 WorkspaceViewSelection SelectWorkspaceViews(const std::string& workspace_path, const ViewSelectionOptions& options,
                                             bool overwrite) {
-  const Reconstruction model = ReadSparseModel(workspace_path + "/sparse");
+  return SelectWorkspaceViews(ReadSparseModel(workspace_path + "/sparse"), workspace_path, options, overwrite);
+}
+
+WorkspaceViewSelection SelectWorkspaceViews(const Reconstruction& model, const std::string& workspace_path,
+                                            const ViewSelectionOptions& options, bool overwrite) {
   WorkspaceViewSelection selection;
   selection.config_path = workspace_path + "/stereo/patch-match.cfg";
   if (!overwrite && std::filesystem::exists(selection.config_path)) {

@@ -82,6 +82,9 @@ struct WorkspaceViewSelection {
 // by the user and is read (NeighborsFromPatchMatchConfig), unless `overwrite` is set.
 WorkspaceViewSelection SelectWorkspaceViews(const std::string& workspace_path, const ViewSelectionOptions& options,
                                             bool overwrite = false);
+// The same with WORKSPACE/sparse already read into `model`, so that a caller that holds it does not hold it twice.
+WorkspaceViewSelection SelectWorkspaceViews(const Reconstruction& model, const std::string& workspace_path,
+                                            const ViewSelectionOptions& options, bool overwrite = false);
 
 }  // namespace colmap
 }  // namespace mvs2

@@ -460,7 +460,8 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
   const colmap::Reconstruction model = colmap::ReadSparseModel((fs::path(ws) / "sparse").string());
   colmap::WorkspaceViewSelection selection;
   if (colmap_options.config_path.empty()) {
-    selection = colmap::SelectWorkspaceViews(ws, colmap::ViewSelectionOptions());
+    // With the model read above: the view selection does not read (and hold) a second copy.
+    selection = colmap::SelectWorkspaceViews(model, ws, colmap::ViewSelectionOptions());
   } else {
     // COLMAP reads --config_path instead of the workspace's file, as it is: so do we, and never write it.
     selection.config_path = colmap_options.config_path;

@@ -7,6 +7,7 @@
 
 #include "colmap_plugin/colmap_runner.h"
 #include "colmap_plugin/sparse_model.h"
+#include "colmap_plugin/view_selection.h"
 #include "core/error.h"
 #include "core/file_io.h"
 #include "core/strings.h"
@@ -33,6 +34,10 @@ void Pipeline::PrepareDepthMaps(const KeyValues& depth_options) {
     }
     WriteRecord(started, current);
   }
+  // The view selection of the whole workspace, once, before any chunk (the local executor's and the Slurm
+  // jobs'): the chunks then read its lists from stereo/patch-match.cfg instead of each scoring every view pair of
+  // the model again, and one process computes the same neighbours from the file as from the model.
+  colmap::SelectWorkspaceViews(out_, colmap::ViewSelectionOptions());
 }
 
 PatchMatchStereoOptions Pipeline::DepthSettings() const {
