@@ -5,6 +5,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "core/error.h"
+
 namespace mvs2 {
 
 std::string JoinStrings(const std::vector<std::string>& items, const std::string& sep, size_t max_items) {
@@ -18,6 +20,50 @@ std::string JoinStrings(const std::vector<std::string>& items, const std::string
     out += items[i];
   }
   return out;
+}
+
+std::vector<std::string> SplitShellWords(const std::string& text, const std::string& what) {
+  std::vector<std::string> words;
+  std::string word;
+  bool in_word = false;  // a word has begun, perhaps an empty quoted one
+  for (size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (c == ' ' || c == '\t' || c == '\n') {
+      if (in_word) words.push_back(word);
+      word.clear();
+      in_word = false;
+    } else if (c == '\\') {
+      MVS2_CHECK(i + 1 < text.size(), what << ": a backslash ends the text, with nothing to escape: " << text);
+      if (text[++i] != '\n') {
+        word += text[i];
+        in_word = true;
+      }
+    } else if (c == '\'') {
+      const size_t close = text.find('\'', i + 1);
+      MVS2_CHECK(close != std::string::npos, what << ": unterminated single quote at character " << i + 1 << " of: "
+                                                  << text);
+      word += text.substr(i + 1, close - i - 1);
+      in_word = true;
+      i = close;
+    } else if (c == '"') {
+      size_t j = i + 1;
+      for (; j < text.size() && text[j] != '"'; ++j) {
+        if (text[j] == '\\' && j + 1 < text.size() && std::string("$`\"\\\n").find(text[j + 1]) != std::string::npos) {
+          if (text[++j] != '\n') word += text[j];
+        } else {
+          word += text[j];
+        }
+      }
+      MVS2_CHECK(j < text.size(), what << ": unterminated double quote at character " << i + 1 << " of: " << text);
+      in_word = true;
+      i = j;
+    } else {
+      word += c;
+      in_word = true;
+    }
+  }
+  if (in_word) words.push_back(word);
+  return words;
 }
 
 std::vector<std::string> SplitString(const std::string& text, char sep) {

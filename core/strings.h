@@ -17,6 +17,14 @@ std::string JoinStrings(const std::vector<std::string>& items, const std::string
 // piece ("a,b," gives {"a", "b"}, "a,,b" gives {"a", "", "b"}).
 std::vector<std::string> SplitString(const std::string& text, char sep);
 
+// `text` split into words as a POSIX shell splits a command line, without expansions: blanks separate words;
+// 'single quotes' keep everything up to the next one; "double quotes" keep everything but a backslash before
+// $ ` " \ or a newline; a backslash outside quotes keeps the next character (and drops a newline). '' and ""
+// give an empty word. An unterminated quote or a trailing backslash throws mvs2::Error naming `what` (the
+// option or file the text came from), e.g. SplitShellWords("--mem=8G --comment='a b'", "--slurm_args") gives
+// {"--mem=8G", "--comment=a b"}.
+std::vector<std::string> SplitShellWords(const std::string& text, const std::string& what);
+
 // The int that is the whole of `text` (as std::stoi reads it: leading blanks and a sign allowed, nothing after
 // it); nullopt for anything else (empty, trailing characters, out of range).
 std::optional<int> ParseInt(const std::string& text);

@@ -1,5 +1,7 @@
 #include "core/strings.h"
 
+#include "core/error.h"
+
 #include <gtest/gtest.h>
 
 namespace mvs2 {
@@ -19,6 +21,35 @@ TEST(Strings, SplitKeepsInnerEmptyPiecesButNoTrailingOne) {
   EXPECT_EQ(SplitString("a,,b", ','), (std::vector<std::string>{"a", "", "b"}));
   EXPECT_EQ(SplitString("a,b,", ','), (std::vector<std::string>{"a", "b"}));
   EXPECT_EQ(SplitString(JoinStrings({"x y", "z"}, "\t"), '\t'), (std::vector<std::string>{"x y", "z"}));
+}
+
+TEST(Strings, ShellWordsHonourQuotesAndBackslashes) {
+  using Words = std::vector<std::string>;
+  EXPECT_EQ(SplitShellWords("", "--x"), Words());
+  EXPECT_EQ(SplitShellWords("  \t ", "--x"), Words());
+  EXPECT_EQ(SplitShellWords("--mem=8G  --time=2:00:00 ", "--x"), (Words{"--mem=8G", "--time=2:00:00"}));
+  EXPECT_EQ(SplitShellWords("--comment='two  words' -J x", "--x"), (Words{"--comment=two  words", "-J", "x"}));
+  EXPECT_EQ(SplitShellWords("--comment=\"a \\\"b\\\" \\$c \\d\"", "--x"), (Words{"--comment=a \"b\" $c \\d"}));
+  EXPECT_EQ(SplitShellWords("a\\ b c\\'d", "--x"), (Words{"a b", "c'd"}));
+  EXPECT_EQ(SplitShellWords("'' \"\" x''y", "--x"), (Words{"", "", "xy"}));
+  EXPECT_EQ(SplitShellWords("'it'\\''s'", "--x"), (Words{"it's"}));
+  EXPECT_EQ(SplitShellWords("'a\\b' \"$x\"", "--x"), (Words{"a\\b", "$x"}));
+  for (const std::string bad : {"--comment='a b", "--comment=\"a b", "a\\", "'x'\"y"}) {
+    try {
+      SplitShellWords(bad, "--slurm_args");
+      ADD_FAILURE() << "no error for " << bad;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("--slurm_args: "), std::string::npos) << e.what();
+      EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << e.what();
+    }
+  }
+  try {
+    SplitShellWords("--mem=8G --comment='a b", "--slurm_args");
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("--slurm_args: unterminated single quote at character 20 of: --mem=8G"),
+              std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(Strings, WholeIntsAndPairsOfThem) {

@@ -89,7 +89,9 @@ int main(int argc, char** argv) {
      "slurm: reference images per depth job")
     ("slurm_num_tiles", po::value(&options.slurm_num_tiles)->default_value(options.slurm_num_tiles),
      "slurm: fusion tiles (0 = one per 4 depth chunks)")
-    ("slurm_args", po::value(&options.slurm_args), "slurm: more sbatch arguments, split at spaces (\"--mem=8G --time=2:00:00\")")
+    ("slurm_args", po::value(&options.slurm_args),
+     "slurm: more sbatch arguments, split into words as a shell splits them, with its single and double quotes and "
+     "backslashes (\"--mem=8G --time=2:00:00 --comment='two words'\")")
     ("slurm_poll_seconds", po::value(&options.slurm_poll_seconds)->default_value(options.slurm_poll_seconds),
      "slurm: how often the workspace is read while following the jobs")
     ("detach", po::bool_switch(&options.detach), "slurm: submit and return; rerun the same command to follow or see the result");

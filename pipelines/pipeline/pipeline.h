@@ -97,7 +97,8 @@ struct PipelineOptions {
   std::string slurm_partition;   // sbatch --partition; empty = the cluster's default
   int slurm_chunk_size = 50;     // references per depth job
   int slurm_num_tiles = 0;       // fusion tiles; 0 = one per 4 chunks of photos (at least 1)
-  std::string slurm_args;        // more sbatch arguments, split at spaces (e.g. "--mem=8G --time=2:00:00")
+  std::string slurm_args;        // more sbatch arguments, split into words as a shell would, quotes and backslashes
+                                 // honoured (e.g. "--mem=8G --time=2:00:00 --comment='two words'")
   double slurm_poll_seconds = 5.0;  // how often the workspace is read while following the jobs
   // Submit and return at once; a later run with the same OUT reports the jobs' progress, or resumes.
   bool detach = false;

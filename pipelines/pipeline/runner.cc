@@ -84,6 +84,7 @@ void Pipeline::CheckOptions() {
   MVS2_CHECK(o.slurm_chunk_size >= 1, "--slurm_chunk_size must be at least 1, got " << o.slurm_chunk_size);
   MVS2_CHECK(o.slurm_num_tiles >= 0, "--slurm_num_tiles must be 0 (automatic) or positive, got " << o.slurm_num_tiles);
   MVS2_CHECK(o.slurm_poll_seconds > 0, "--slurm_poll_seconds must be positive, got " << o.slurm_poll_seconds);
+  SplitShellWords(o.slurm_args, "--slurm_args");  // its quoting, checked before any work
   // Concurrent chunks would each adapt the weights (patch_match_stereo refuses it in a chunk).
   MVS2_CHECK(o.executor != "slurm" || o.adapt_iters == 0,
              "--adapt_iters is not supported with --executor slurm (the depth chunks do not adapt)");
