@@ -12,7 +12,9 @@
 // script runs a failed task a second time (attempt 2) before it gives up, and writes the task's state into
 // OUT/.mvs2/slurm/status/PHASE-I ("running", "ok" or "failed", with the attempt, its log and times) by rename:
 // the submitting run follows the jobs from these files and squeue, and a later run with the same OUT reads them
-// to report, follow or resubmit.
+// to report, follow or resubmit. A task whose job Slurm itself ended (time limit, scancel, a lost node,
+// preemption, memory) is submitted once more by the follower, and the later phases again after it
+// (resubmit_ended in RunOnSlurm; docs/PIPELINE.md, "A job that Slurm ends").
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -128,9 +130,13 @@ std::string TaskName(const std::string& phase, int index) {
   return phase;
 }
 
-// The job ids of a submission, OUT/.mvs2/slurm/jobs: "PHASE=ID" lines, plus "chunks=C" and "tiles=T".
+// The job ids of a submission, OUT/.mvs2/slurm/jobs: "PHASE=ID" lines (the phase's job or array; a phase
+// submitted again after a resubmitted task has its new id), "chunks=C" and "tiles=T", and per task that the
+// follower resubmitted after Slurm ended its job, "retry.PHASE-I=ID" (the new job, an array of the resubmitted
+// tasks for array phases) and "ended.PHASE-I=how Slurm ended the first job, its log".
 struct Submission {
   std::map<std::string, std::string> jobs;
+  std::map<std::string, std::string> retries, ended;
   int chunks = 0, tiles = 0;
   bool empty() const { return jobs.empty(); }
 };
@@ -148,11 +154,34 @@ Submission ReadSubmission(const std::string& out) {
       submission.chunks = std::atoi(value.c_str());
     } else if (key == "tiles") {
       submission.tiles = std::atoi(value.c_str());
+    } else if (key.rfind("retry.", 0) == 0) {
+      submission.retries[key.substr(6)] = value;
+    } else if (key.rfind("ended.", 0) == 0) {
+      submission.ended[key.substr(6)] = value;
     } else {
       submission.jobs[key] = value;
     }
   }
   return submission;
+}
+
+void WriteSubmission(const std::string& out, const Submission& submission) {
+  std::ostringstream record;
+  for (const auto& [phase, id] : submission.jobs) record << phase << "=" << id << "\n";
+  record << "chunks=" << submission.chunks << "\ntiles=" << submission.tiles << "\n";
+  for (const auto& [task, id] : submission.retries) record << "retry." << task << "=" << id << "\n";
+  for (const auto& [task, how] : submission.ended) record << "ended." << task << "=" << how << "\n";
+  WriteTextFileAtomic((fs::path(SlurmDir(out)) / "jobs").string(), record.str());
+}
+
+// Every job id of a submission, the resubmissions' included.
+std::vector<std::string> JobIds(const Submission& submission) {
+  std::vector<std::string> ids;
+  for (const auto& [phase, id] : submission.jobs) ids.push_back(id);
+  for (const auto& [task, id] : submission.retries) {
+    if (std::find(ids.begin(), ids.end(), id) == ids.end()) ids.push_back(id);
+  }
+  return ids;
 }
 
 int NumTasks(const Submission& submission, const std::string& phase) {
@@ -161,13 +190,22 @@ int NumTasks(const Submission& submission, const std::string& phase) {
   return 1;
 }
 
-// The jobs of `ids` that Slurm still has queued or running (squeue; purged and finished jobs are not listed).
-// With `held`, also "ID (REASON)" of those pending for a reason no scheduling ends: held by a user or an
-// admin, or after a launch failure (a node's problem, "launch failed requeued held").
+// Task `index` of `phase` as squeue and sbatch --dependency name it: "ID_I" for an element of an array, "ID" for
+// a single job; ID is the task's resubmission when it has one.
+std::string TaskJob(const Submission& submission, const std::string& phase, int index, bool array) {
+  const auto retry = submission.retries.find(phase + "-" + std::to_string(index));
+  const std::string id = retry != submission.retries.end() ? retry->second : submission.jobs.at(phase);
+  return array ? id + "_" + std::to_string(index) : id;
+}
+
+// The jobs and array elements ("ID" or "ID_I", as TaskJob) of `ids` that Slurm still has queued, running or
+// completing (squeue -r; purged and finished jobs are not listed). With `held`, also "ID (REASON)" of those
+// pending for a reason no scheduling ends: held by a user or an admin, or after a launch failure (a node's
+// problem, "launch failed requeued held").
 std::vector<std::string> AliveJobs(const std::vector<std::string>& ids, std::vector<std::string>* held = nullptr) {
   if (ids.empty()) return {};
   int code = 0;
-  const std::string output = Capture("squeue -h -o '%F|%T|%r' -j " + JoinStrings(ids, ","), &code);
+  const std::string output = Capture("squeue -r -h -o '%i|%T|%r' -j " + JoinStrings(ids, ","), &code);
   std::vector<std::string> alive;
   if (code != 0) {
     // squeue fails when no id is known any more ("Invalid job id specified"); anything else is an error.
@@ -186,6 +224,37 @@ std::vector<std::string> AliveJobs(const std::vector<std::string>& ids, std::vec
     }
   }
   return alive;
+}
+
+// How Slurm ended a job that it no longer runs ("ID" or "ID_I"): its state from the accounting (sacct: TIMEOUT,
+// CANCELLED by UID, OUT_OF_MEMORY, NODE_FAIL, PREEMPTED, ...) where the cluster keeps one, else from the
+// controller's memory of finished jobs (scontrol show job, for MinJobAge seconds), else unknown.
+std::string HowSlurmEnded(const std::string& job) {
+  int code = 0;
+  std::string output = Capture("sacct -n -P -X -o State,ExitCode -j " + job, &code);
+  if (code == 0) {
+    const std::vector<std::string> lines = SplitString(output, '\n');
+    const std::vector<std::string> fields = lines.empty() ? std::vector<std::string>() : SplitString(lines[0], '|');
+    if (!fields.empty() && !fields[0].empty()) {
+      return fields[0] + (fields.size() > 1 && !fields[1].empty() ? ", exit " + fields[1] : "") + ", per sacct";
+    }
+  }
+  output = Capture("scontrol -o show job " + job, &code);
+  if (code == 0) {
+    std::string state, reason, exit;
+    std::istringstream words(output);
+    std::string word;
+    while (words >> word) {
+      if (word.rfind("JobState=", 0) == 0) state = word.substr(9);
+      if (word.rfind("Reason=", 0) == 0) reason = word.substr(7);
+      if (word.rfind("ExitCode=", 0) == 0) exit = word.substr(9);
+    }
+    if (!state.empty()) {
+      return state + (reason.empty() || reason == "None" ? "" : ", reason " + reason) +
+             (exit.empty() ? "" : ", exit " + exit) + ", per scontrol; no accounting";
+    }
+  }
+  return "state unknown: Slurm no longer knows the job and keeps no accounting";
 }
 
 // Drops `--NAME VALUE` and `--NAME=VALUE` (or the switch `--NAME`) from arguments.
@@ -208,24 +277,45 @@ std::vector<std::string> WithoutOption(const std::vector<std::string>& arguments
 PipelineSummary Pipeline::RunOnSlurm(const std::string& fingerprint) {
   const PipelineOptions& o = options_;
   MVS2_CHECK(o.stop_after.empty(), "--stop_after is not supported with --executor slurm (the jobs run every stage)");
-  for (const char* program : {"sbatch", "squeue", "scancel"}) {
+  for (const char* program : {"sbatch", "squeue", "scancel", "scontrol"}) {
     MVS2_CHECK(OnPath(program), "--executor slurm: " << program << " not found on PATH (Slurm's client commands)");
   }
+  const std::vector<std::string> extra = SplitShellWords(o.slurm_args, "--slurm_args");
   {
     // OUT as a local run prepares it (the photos' fingerprint, --overwrite), then the lock goes to the jobs.
     std::unique_ptr<FileLock> lock;
     PrepareOutput(fingerprint, &lock);
   }
   const std::string dir = SlurmDir(out_);
+  const std::string logs = (fs::path(dir) / "logs").string();
   for (const char* sub : {"status", "logs", "results"}) CreateDirectories((fs::path(dir) / sub).string());
   FileLock follow_lock((fs::path(dir) / "lock").string());
   MVS2_CHECK(follow_lock.TryLock(), out_ << ": another mvs2-pipeline is submitting or following this folder's Slurm "
                                             "jobs (" << follow_lock.path() << " is locked)");
 
+  // sbatch of a phase's script: the array elements `array` (none for a single job), after the jobs or array
+  // elements `after` (--dependency=afterok, --kill-on-invalid-dep=yes: a job that can never start is cancelled
+  // by Slurm instead of waiting for ever), Slurm's output in `output` (else the script's own), the script's
+  // first attempt numbered `first_attempt`. The job id, or an error with sbatch's message.
+  const auto submit = [&](const std::string& name, const std::string& array, const std::vector<std::string>& after,
+                          const std::string& output, int first_attempt) {
+    std::string sbatch = "sbatch --parsable";
+    if (!o.slurm_partition.empty()) sbatch += " --partition=" + ShellQuote(o.slurm_partition);
+    for (const std::string& argument : extra) sbatch += " " + ShellQuote(argument);
+    if (!array.empty()) sbatch += " --array=" + array;
+    if (!output.empty()) sbatch += " --output=" + ShellQuote(output);
+    if (!after.empty()) sbatch += " --dependency=afterok:" + JoinStrings(after, ":") + " --kill-on-invalid-dep=yes";
+    sbatch += " " + ShellQuote((fs::path(dir) / (name + ".sh")).string()) + " " + std::to_string(first_attempt);
+    int code = 0;
+    const std::string text = Capture(sbatch, &code);
+    const std::string id = text.substr(0, text.find_first_not_of("0123456789"));
+    MVS2_CHECK(code == 0 && !id.empty(), "sbatch failed for the " << name << " phase (exit " << code
+                                                                   << "): " << FirstLine(text));
+    return id;
+  };
+
   Submission submission = ReadSubmission(out_);
-  std::vector<std::string> ids;
-  for (const auto& [phase, id] : submission.jobs) ids.push_back(id);
-  std::vector<std::string> alive = AliveJobs(ids);
+  std::vector<std::string> alive = AliveJobs(JobIds(submission));
   const auto finished_before = [&]() {
     if (ReadStatus(StatusPath(out_, "report", 0)).state != "ok") return false;
     std::vector<Stage> stages = BuildStages(fingerprint);
@@ -233,7 +323,7 @@ PipelineSummary Pipeline::RunOnSlurm(const std::string& fingerprint) {
   };
   if (!alive.empty()) {
     log() << "mvs2-pipeline: " << alive.size() << " Slurm job(s) of an earlier submission still queued or running ("
-          << JoinStrings(alive, ", ") << "): following them" << std::endl;
+          << JoinStrings(alive, ", ", 8) << "): following them" << std::endl;
   } else if (!submission.empty() && finished_before()) {
     log() << "mvs2-pipeline: the Slurm jobs of " << out_ << " finished before" << std::endl;
   } else {
@@ -256,13 +346,11 @@ PipelineSummary Pipeline::RunOnSlurm(const std::string& fingerprint) {
     std::string command = ShellQuote(exe);
     for (const std::string& argument : arguments) command += " " + ShellQuote(argument);
     const std::string cwd = fs::current_path().string();
-    std::vector<std::string> extra = SplitString(o.slurm_args, ' ');
-    extra.erase(std::remove(extra.begin(), extra.end(), std::string()), extra.end());
     std::string previous;
-    std::ostringstream record;
     for (const Phase& phase : kPhases) {
       const std::string name = phase.name;
-      const std::string logs = (fs::path(dir) / "logs").string();
+      // The script's argument is its first attempt's number: 1, or 3 when the follower resubmits the task
+      // after Slurm ended its job, so that every attempt keeps its own log.
       std::ostringstream script;
       script << "#!/bin/bash\n"
              << "# mvs2-pipeline --executor slurm, phase " << name << " (" << phase.what << ")\n"
@@ -271,15 +359,19 @@ PipelineSummary Pipeline::RunOnSlurm(const std::string& fingerprint) {
              << "#SBATCH --chdir=" << cwd << "\n"
              << "set -u\n"
              << "index=${SLURM_ARRAY_TASK_ID:-0}\n"
+             << "first=${1:-1}\n"
+             // As squeue and scancel name it: an array element's own job id is refused by scancel.
+             << "job=${SLURM_JOB_ID:-}\n"
+             << "if [ -n \"${SLURM_ARRAY_JOB_ID:-}\" ]; then job=${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}; fi\n"
              << "status=" << ShellQuote((fs::path(dir) / "status").string()) << "/" << name << "-$index\n"
              << "write_status() { printf '%s\\n' \"$1\" > \"$status.$$.new\" && mv -f \"$status.$$.new\" \"$status\"; }\n"
              << "code=1\n"
-             << "for attempt in 1 2; do\n"
+             << "for attempt in $first $((first + 1)); do\n"
              << "  log=" << ShellQuote(logs) << "/" << name << "-$index.attempt$attempt.log\n"
              << "  start=$(date +%s.%N)\n"
              << "  " << command << " --slurm_task " << name << " --slurm_index \"$index\" > \"$log\" 2>&1 &\n"
              << "  pid=$!\n"
-             << "  write_status \"running attempt=$attempt pid=$pid host=$(hostname) job=${SLURM_JOB_ID:-} "
+             << "  write_status \"running attempt=$attempt pid=$pid host=$(hostname) job=$job "
                 "start=$start log=$log\"\n"
              << "  wait $pid\n"
              << "  code=$?\n"
@@ -289,49 +381,36 @@ PipelineSummary Pipeline::RunOnSlurm(const std::string& fingerprint) {
              << "  fi\n"
              << "  echo \"mvs2-pipeline: " << name << " task $index attempt $attempt failed (exit $code), log $log\"\n"
              << "done\n"
-             << "write_status \"failed attempt=2 exit=$code start=$start end=$(date +%s.%N) log=$log\"\n"
+             << "write_status \"failed attempt=$attempt exit=$code start=$start end=$(date +%s.%N) log=$log\"\n"
              << "exit $code\n";
-      const std::string script_path = (fs::path(dir) / (name + ".sh")).string();
-      WriteTextFileAtomic(script_path, script.str());
-      std::string sbatch = "sbatch --parsable";
-      if (!o.slurm_partition.empty()) sbatch += " --partition=" + ShellQuote(o.slurm_partition);
-      for (const std::string& argument : extra) sbatch += " " + ShellQuote(argument);
+      WriteTextFileAtomic((fs::path(dir) / (name + ".sh")).string(), script.str());
+      std::string array;
       if (phase.array) {
         const int first = FirstIndex(name), count = NumTasks(submission, name);
-        sbatch += " --array=" + std::to_string(first) + "-" + std::to_string(first + count - 1);
+        array = std::to_string(first) + "-" + std::to_string(first + count - 1);
       }
-      if (!previous.empty()) sbatch += " --dependency=afterok:" + previous + " --kill-on-invalid-dep=yes";
-      sbatch += " " + ShellQuote(script_path);
-      int code = 0;
-      const std::string output = Capture(sbatch, &code);
-      std::string id = output.substr(0, output.find_first_not_of("0123456789"));
-      if (code != 0 || id.empty()) {
+      try {
+        previous = submit(name, array, previous.empty() ? std::vector<std::string>() : std::vector{previous}, "", 1);
+      } catch (const std::exception&) {
         // Jobs submitted so far would wait for nothing or run alone.
-        std::vector<std::string> submitted;
-        for (const auto& [phase_name, job] : submission.jobs) submitted.push_back(job);
+        const std::vector<std::string> submitted = JobIds(submission);
         if (!submitted.empty()) {
           int ignored = 0;
           Capture("scancel " + JoinStrings(submitted, " "), &ignored);
         }
-        MVS2_THROW("sbatch failed for the " << name << " phase (exit " << code << "): " << FirstLine(output));
+        throw;
       }
-      submission.jobs[name] = id;
-      record << name << "=" << id << "\n";
-      previous = id;
+      submission.jobs[name] = previous;
     }
-    record << "chunks=" << submission.chunks << "\ntiles=" << submission.tiles << "\n";
-    WriteTextFileAtomic((fs::path(dir) / "jobs").string(), record.str());
-    ids.clear();
+    WriteSubmission(out_, submission);
     for (const Phase& phase : kPhases) {
-      const std::string& id = submission.jobs.at(phase.name);
-      ids.push_back(id);
-      log() << "mvs2-pipeline: submitted " << phase.name << " as Slurm job " << id;
+      log() << "mvs2-pipeline: submitted " << phase.name << " as Slurm job " << submission.jobs.at(phase.name);
       if (phase.array) log() << " (" << NumTasks(submission, phase.name) << " tasks)";
       log() << ": " << phase.what << std::endl;
     }
   }
 
-  // One line per phase: its job, how many tasks are done, retried or failed.
+  // One line per phase: its job, how many tasks are done, retried, resubmitted or failed.
   std::vector<std::string> failures;
   const auto phase_lines = [&](bool* all_ok) {
     std::vector<std::string> lines;
@@ -342,16 +421,23 @@ PipelineSummary Pipeline::RunOnSlurm(const std::string& fingerprint) {
       const int count = NumTasks(submission, name), first = FirstIndex(name);
       int ok = 0, running = 0;
       double work = 0.0, start = 0.0, end = 0.0, peak = 0.0;
-      std::vector<std::string> retried;
+      std::vector<std::string> retried, resubmitted;
       for (int i = first; i < first + count; ++i) {
         const TaskStatus status = ReadStatus(StatusPath(out_, name, i));
+        const std::string task = name + "-" + std::to_string(i);
         if (status.state == "ok") {
           ++ok;
           const double s = std::atof(status.Field("start").c_str()), e = std::atof(status.Field("end").c_str());
           work += e - s;
           start = start == 0.0 ? s : std::min(start, s);
           end = std::max(end, e);
-          if (status.Field("attempt") == "2") retried.push_back(TaskName(name, i));
+          const int attempt = std::atoi(status.Field("attempt").c_str());
+          if (attempt % 2 == 0) retried.push_back(TaskName(name, i));
+          if (submission.retries.count(task) != 0) {
+            const auto ended = submission.ended.find(task);
+            resubmitted.push_back(TaskName(name, i) + " (Slurm ended job " +
+                                  (ended == submission.ended.end() ? "?" : ended->second) + ")");
+          }
           const std::string result = ResultPath(out_, name, i);
           std::error_code ec;
           if (fs::is_regular_file(result, ec)) {
@@ -378,9 +464,111 @@ PipelineSummary Pipeline::RunOnSlurm(const std::string& fingerprint) {
         line << ")";
       }
       if (!retried.empty()) line << "; retried once: " << JoinStrings(retried, ", ");
+      if (!resubmitted.empty()) line << "; resubmitted once: " << JoinStrings(resubmitted, ", ");
       lines.push_back(line.str());
     }
     return lines;
+  };
+
+  // Tasks whose job Slurm ended before the task did (time limit, scancel, a lost node, preemption, out of memory:
+  // the script never wrote "ok" or "failed"), in the first phase that has any: the later phases' tasks were
+  // waiting on them (afterok) and were cancelled with them. Each such task is submitted again once (a job of its
+  // own, an array of them for an array phase), after the previous phase's unfinished tasks, and every later
+  // phase is cancelled and submitted again after the phase before it, so that nothing starts before the
+  // resubmitted task is done. A task whose resubmission ends the same way is a failure. `alive` is squeue's
+  // answer from before the status files were read, so a task that finished in between reads "ok", not dead.
+  const auto resubmit_ended = [&](const std::vector<std::string>& alive_now) {
+    const auto unfinished = [&](size_t p) {
+      std::vector<std::string> jobs;
+      const std::string name = kPhases[p].name;
+      const int count = NumTasks(submission, name), first = FirstIndex(name);
+      for (int i = first; i < first + count; ++i) {
+        if (ReadStatus(StatusPath(out_, name, i)).state != "ok") {
+          jobs.push_back(TaskJob(submission, name, i, kPhases[p].array));
+        }
+      }
+      return jobs;
+    };
+    for (size_t p = 0; p < std::size(kPhases); ++p) {
+      const std::string name = kPhases[p].name;
+      const bool array = kPhases[p].array;
+      const int count = NumTasks(submission, name), first = FirstIndex(name);
+      std::vector<int> again;
+      bool ended = false;
+      for (int i = first; i < first + count; ++i) {
+        const TaskStatus status = ReadStatus(StatusPath(out_, name, i));
+        if (status.state == "ok" || status.state == "failed") continue;
+        const std::string job = TaskJob(submission, name, i, array);
+        if (std::find(alive_now.begin(), alive_now.end(), job) != alive_now.end()) continue;
+        ended = true;
+        const std::string task = name + "-" + std::to_string(i);
+        const std::string slurm_log = logs + "/" + name + "-" + std::to_string(array ? i : 0) +
+                                      (submission.retries.count(task) != 0 ? ".retry" : "") + ".slurm.log";
+        const std::string log_path = status.state == "running" ? status.Field("log") : slurm_log;
+        const std::string how = job + ": " + HowSlurmEnded(job);
+        if (submission.retries.count(task) != 0) {
+          failures.push_back(TaskName(name, i) + " ended without finishing twice (Slurm ended job " + how +
+                             ", and before it job " + submission.ended[task] + "), log: " + log_path);
+          continue;
+        }
+        log() << "slurm: Slurm ended job " << how << " before " << TaskName(name, i)
+              << " finished: submitting it once more" << std::endl;
+        submission.ended[task] = how;
+        again.push_back(i);
+      }
+      if (!ended) continue;
+      if (!failures.empty()) return;
+      std::vector<std::string> indices;
+      for (const int i : again) indices.push_back(std::to_string(i));
+      if (!again.empty()) {
+        const std::vector<std::string> after = p == 0 ? std::vector<std::string>() : unfinished(p - 1);
+        const std::string output = logs + "/" + name + (array ? "-%a" : "-0") + ".retry.slurm.log";
+        const std::string id = submit(name, array ? JoinStrings(indices, ",") : "", after, output, 3);
+        for (const int i : again) {
+          const std::string task = name + "-" + std::to_string(i);
+          submission.retries[task] = id;
+          WriteTextFileAtomic(StatusPath(out_, name, i), "resubmitted job=" + id + "\n");
+        }
+        WriteSubmission(out_, submission);  // a follower that dies now leaves the new job known to the next one
+        log() << "slurm: resubmitted " << name << (array ? " task(s) " + JoinStrings(indices, ",") : "")
+              << " as Slurm job " << id << std::endl;
+      }
+      // The later phases: cancelled (Slurm cancels them too, as their dependency failed) and submitted again.
+      std::vector<std::string> later;
+      for (size_t q = p + 1; q < std::size(kPhases); ++q) later.push_back(submission.jobs.at(kPhases[q].name));
+      for (auto it = submission.retries.begin(); it != submission.retries.end();) {
+        const std::string phase = it->first.substr(0, it->first.rfind('-'));
+        bool is_later = false;
+        for (size_t q = p + 1; q < std::size(kPhases); ++q) is_later = is_later || phase == kPhases[q].name;
+        if (is_later) {
+          later.push_back(it->second);
+          submission.ended.erase(it->first);
+          it = submission.retries.erase(it);
+        } else {
+          ++it;
+        }
+      }
+      if (!later.empty()) {
+        int ignored = 0;
+        Capture("scancel " + JoinStrings(later, " "), &ignored);
+      }
+      std::vector<std::string> after = unfinished(p);
+      for (size_t q = p + 1; q < std::size(kPhases); ++q) {
+        const std::string later_name = kPhases[q].name;
+        const int later_first = FirstIndex(later_name), later_count = NumTasks(submission, later_name);
+        for (int i = later_first; i < later_first + later_count; ++i) RemoveAll(StatusPath(out_, later_name, i));
+        const std::string array_spec = kPhases[q].array ? std::to_string(later_first) + "-" +
+                                                              std::to_string(later_first + later_count - 1)
+                                                        : "";
+        const std::string id = submit(later_name, array_spec, after, "", 1);
+        submission.jobs[later_name] = id;
+        log() << "slurm: submitted " << later_name << " again as Slurm job " << id << " (after the resubmitted task)"
+              << std::endl;
+        after = {id};
+      }
+      WriteSubmission(out_, submission);
+      return;  // the later phases' tasks waited on these: they are submitted again, not ended
+    }
   };
 
   bool all_ok = false;
@@ -394,33 +582,33 @@ PipelineSummary Pipeline::RunOnSlurm(const std::string& fingerprint) {
   std::string last;
   auto last_print = follow_start - std::chrono::hours(1);
   while (!all_ok) {
+    if (failures.empty()) {
+      std::vector<std::string> held;
+      alive = AliveJobs(JobIds(submission), &held);
+      lines = phase_lines(&all_ok);  // after squeue: see resubmit_ended
+      if (all_ok) break;
+      if (failures.empty()) resubmit_ended(alive);
+      if (failures.empty()) {
+        // A held job waits for a person (scontrol release) or for ever: said, instead of followed in silence.
+        MVS2_CHECK(held.empty(), "Slurm holds job " << JoinStrings(held, ", ")
+                                                    << ": release it (scontrol release ID) or cancel it, then rerun "
+                                                       "this command to follow or resubmit (logs: " << dir << "/logs)");
+      }
+    }
     if (!failures.empty()) {
-      const std::vector<std::string> remaining = AliveJobs(ids);
+      const std::vector<std::string> remaining = AliveJobs(JobIds(submission));
       if (!remaining.empty()) {
-        int ignored = 0;
-        Capture("scancel " + JoinStrings(remaining, " "), &ignored);
-      }
-      break;
-    }
-    std::vector<std::string> held;
-    if (AliveJobs(ids, &held).empty()) {
-      lines = phase_lines(&all_ok);  // the last task may have finished since
-      if (all_ok || !failures.empty()) continue;
-      for (const Phase& phase : kPhases) {
-        const int count = NumTasks(submission, phase.name), first = FirstIndex(phase.name);
-        for (int i = first; i < first + count; ++i) {
-          const TaskStatus status = ReadStatus(StatusPath(out_, phase.name, i));
-          if (status.state == "ok" || status.state == "failed") continue;
-          failures.push_back(TaskName(phase.name, i) + " ended without finishing (cancelled, killed or out of time)" +
-                             (status.Field("log").empty() ? "" : ", log: " + status.Field("log")));
+        // Job ids, not elements: the arrays' pending elements are cancelled with their array.
+        std::vector<std::string> jobs;
+        for (const std::string& job : remaining) {
+          const std::string id = job.substr(0, job.find('_'));
+          if (std::find(jobs.begin(), jobs.end(), id) == jobs.end()) jobs.push_back(id);
         }
+        int ignored = 0;
+        Capture("scancel " + JoinStrings(jobs, " "), &ignored);
       }
       break;
     }
-    // A held job waits for a person (scontrol release) or for ever: said, instead of followed in silence.
-    MVS2_CHECK(held.empty(), "Slurm holds job " << JoinStrings(held, ", ")
-                                                << ": release it (scontrol release ID) or cancel it, then rerun this "
-                                                   "command to follow or resubmit (logs: " << dir << "/logs)");
     const std::string now_line = JoinStrings(lines, "; ");
     const auto now = std::chrono::steady_clock::now();
     if (now_line != last || now - last_print > std::chrono::seconds(30)) {
@@ -430,7 +618,6 @@ PipelineSummary Pipeline::RunOnSlurm(const std::string& fingerprint) {
       last_print = now;
     }
     std::this_thread::sleep_for(std::chrono::duration<double>(o.slurm_poll_seconds));
-    lines = phase_lines(&all_ok);
   }
   if (!failures.empty()) {
     for (const std::string& line : lines) log() << "slurm: " << line << std::endl;

@@ -44,8 +44,9 @@ class SlurmTest : public ::testing::Test {
     return Pipeline(out, "--executor slurm --slurm_chunk_size 2 --slurm_num_tiles 2 --slurm_poll_seconds 0.5 " + extra);
   }
 
-  // Waits for OUT's task PHASE-INDEX to run attempt `attempt`, then kills that attempt's process (SIGKILL).
-  static void KillAttempt(const std::string& out, const std::string& task, int attempt) {
+  // Waits for OUT's task PHASE-INDEX to run attempt `attempt` and returns its status line ("running attempt=N
+  // pid=P host=H job=J ...").
+  static std::string WaitForAttempt(const std::string& out, const std::string& task, int attempt) {
     const std::string status = out + "/.mvs2/slurm/status/" + task;
     const std::string running = "running attempt=" + std::to_string(attempt) + " pid=";
     const auto start = std::chrono::steady_clock::now();
@@ -53,15 +54,46 @@ class SlurmTest : public ::testing::Test {
       std::ifstream in(status);
       std::string line;
       std::getline(in, line);
-      if (line.rfind(running, 0) == 0) {
-        const pid_t pid = static_cast<pid_t>(std::atol(line.c_str() + running.size()));
-        ASSERT_GT(pid, 0) << line;
-        ASSERT_EQ(::kill(pid, SIGKILL), 0) << "pid " << pid << " of " << line;
-        return;
-      }
+      if (line.rfind(running, 0) == 0) return line;
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
-    FAIL() << task << " never ran attempt " << attempt << " (" << status << ")";
+    ADD_FAILURE() << task << " never ran attempt " << attempt << " (" << status << ")";
+    return "";
+  }
+
+  // Kills attempt `attempt` of the task's command (SIGKILL): the job script sees it fail.
+  static void KillAttempt(const std::string& out, const std::string& task, int attempt) {
+    const std::string line = WaitForAttempt(out, task, attempt);
+    const std::string running = "running attempt=" + std::to_string(attempt) + " pid=";
+    ASSERT_FALSE(line.empty());
+    const pid_t pid = static_cast<pid_t>(std::atol(line.c_str() + running.size()));
+    ASSERT_GT(pid, 0) << line;
+    ASSERT_EQ(::kill(pid, SIGKILL), 0) << "pid " << pid << " of " << line;
+  }
+
+  // Has Slurm end the job running attempt `attempt` of the task (scancel of its array element, by the job id the
+  // script wrote), as a time limit, preemption or a lost node would: the script itself dies.
+  static void CancelAttemptsJob(const std::string& out, const std::string& task, int attempt) {
+    const std::string line = WaitForAttempt(out, task, attempt);
+    ASSERT_FALSE(line.empty());
+    const size_t at = line.find(" job=");
+    ASSERT_NE(at, std::string::npos) << line;
+    const std::string job = line.substr(at + 5, line.find(' ', at + 5) - at - 5);
+    ASSERT_FALSE(job.empty()) << line;
+    // scancel says "Invalid job id" on stderr but exits 0 for some ids: its output must be empty too.
+    const test::CommandResult cancelled = test::RunCommand("scancel " + job + " 2>&1");
+    ASSERT_EQ(cancelled.exit_code, 0) << cancelled.output;
+    ASSERT_EQ(cancelled.output, "") << "scancel " << job;
+  }
+
+  // Waits until the cluster has no job left (cancelled jobs pass through COMPLETING); squeue's last answer.
+  static std::string QueueWhenEmpty() {
+    std::string queued = test::RunCommand("squeue -h -o %i").output;
+    for (int i = 0; i < 150 && !queued.empty(); ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      queued = test::RunCommand("squeue -h -o %i").output;
+    }
+    return queued;
   }
 
   test::TempDir dir_;
@@ -78,13 +110,26 @@ TEST_F(SlurmTest, TheCloudIsTheLocalOneAndAKilledChunkIsRetried) {
   EXPECT_THAT(submitted.output, ::testing::HasSubstr("Submitted (--detach)"));
   KillAttempt(out, "depth_photometric-1", 1);
 
-  const test::CommandResult followed = OnSlurm(out);
+  // While the run follows, Slurm ends a geometric chunk's job: the follower submits that chunk again and the
+  // later phases after it.
+  test::CommandResult followed;
+  std::thread follower([&]() { followed = OnSlurm(out); });
+  CancelAttemptsJob(out, "depth_geometric-0", 1);
+  follower.join();
   ASSERT_EQ(followed.exit_code, 0) << followed.output;
   EXPECT_THAT(followed.output, ::testing::HasSubstr("still queued or running"));
   EXPECT_THAT(followed.output, ::testing::HasSubstr("retried once: depth_photometric chunk 1")) << followed.output;
+  EXPECT_THAT(followed.output, ::testing::HasSubstr("before depth_geometric chunk 0 finished: submitting it once more"));
+  EXPECT_THAT(followed.output, ::testing::HasSubstr("resubmitted once: depth_geometric chunk 0 (Slurm ended job "));
+  EXPECT_THAT(followed.output, ::testing::HasSubstr("CANCELLED"));
+  EXPECT_THAT(followed.output, ::testing::HasSubstr("submitted fusion_tile again as Slurm job"));
   EXPECT_THAT(followed.output, ::testing::HasSubstr("fusion_tile: job "));
   EXPECT_THAT(ReadFile(out + "/.mvs2/slurm/status/depth_photometric-1"), ::testing::StartsWith("ok attempt=2"));
+  EXPECT_THAT(ReadFile(out + "/.mvs2/slurm/status/depth_geometric-0"), ::testing::StartsWith("ok attempt=3"));
   EXPECT_TRUE(fs::exists(out + "/.mvs2/slurm/logs/depth_photometric-1.attempt2.log"));
+  EXPECT_TRUE(fs::exists(out + "/.mvs2/slurm/logs/depth_geometric-0.attempt1.log"));
+  EXPECT_TRUE(fs::exists(out + "/.mvs2/slurm/logs/depth_geometric-0.attempt3.log"));
+  EXPECT_THAT(ReadFile(out + "/.mvs2/slurm/jobs"), ::testing::HasSubstr("retry.depth_geometric-0="));
   for (int tile = 1; tile <= 2; ++tile) EXPECT_TRUE(fs::exists(out + "/fusion_tiles/tile-" + std::to_string(tile) + "-of-2.ply"));
 
   const std::string fused = ReadFile(dir_ / "local/fused.ply");
@@ -97,7 +142,7 @@ TEST_F(SlurmTest, TheCloudIsTheLocalOneAndAKilledChunkIsRetried) {
   const test::CommandResult again = OnSlurm(out);
   ASSERT_EQ(again.exit_code, 0) << again.output;
   EXPECT_THAT(again.output, ::testing::HasSubstr("finished before"));
-  EXPECT_THAT(again.output, ::testing::Not(::testing::HasSubstr("submitted")));
+  EXPECT_THAT(again.output, ::testing::Not(::testing::HasSubstr(" as Slurm job")));
 }
 
 TEST_F(SlurmTest, AChunkThatFailsTwiceIsNamedWithItsLogAndARerunResumes) {
@@ -115,12 +160,7 @@ TEST_F(SlurmTest, AChunkThatFailsTwiceIsNamedWithItsLogAndARerunResumes) {
   EXPECT_THAT(failed.output, ::testing::HasSubstr("1 Slurm task(s) did not finish after a retry: depth_geometric chunk 0"));
   EXPECT_FALSE(fs::exists(out + "/fused.ply"));
   // The later phases were cancelled, not left waiting on a dependency that can never be met.
-  std::string queued = test::RunCommand("squeue -h -o %i").output;
-  for (int i = 0; i < 150 && !queued.empty(); ++i) {  // cancelled jobs pass through COMPLETING
-    std::this_thread::sleep_for(std::chrono::milliseconds(200));
-    queued = test::RunCommand("squeue -h -o %i").output;
-  }
-  EXPECT_EQ(queued, "");
+  EXPECT_EQ(QueueWhenEmpty(), "");
 
   const test::CommandResult resumed = OnSlurm(out);
   ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
@@ -129,6 +169,28 @@ TEST_F(SlurmTest, AChunkThatFailsTwiceIsNamedWithItsLogAndARerunResumes) {
   // The chunks that had finished kept their maps: their second runs resumed them.
   EXPECT_THAT(ReadFile(out + "/.mvs2/slurm/logs/depth_photometric-0.attempt1.log"),
               ::testing::HasSubstr("already have all their maps"));
+}
+
+TEST_F(SlurmTest, AChunkWhoseJobSlurmEndsTwiceIsNamedWithItsLog) {
+  const std::string out = dir_ / "slurm";
+  const test::CommandResult submitted = OnSlurm(out, "--detach");
+  ASSERT_EQ(submitted.exit_code, 0) << submitted.output;
+  test::CommandResult followed;
+  std::thread follower([&]() { followed = OnSlurm(out); });
+  CancelAttemptsJob(out, "depth_photometric-0", 1);
+  CancelAttemptsJob(out, "depth_photometric-0", 3);  // the resubmitted job's first attempt
+  follower.join();
+  EXPECT_NE(followed.exit_code, 0) << followed.output;
+  EXPECT_THAT(followed.output, ::testing::HasSubstr("depth_photometric chunk 0 ended without finishing twice (Slurm "
+                                                    "ended job "))
+      << followed.output;
+  EXPECT_THAT(followed.output, ::testing::HasSubstr(
+                                   "), log: " + out + "/.mvs2/slurm/logs/depth_photometric-0.attempt3.log"));
+  EXPECT_THAT(followed.output, ::testing::HasSubstr("1 Slurm task(s) did not finish after a retry: depth_photometric "
+                                                    "chunk 0 ended without finishing twice"));
+  EXPECT_THAT(followed.output, ::testing::HasSubstr("CANCELLED"));
+  EXPECT_FALSE(fs::exists(out + "/fused.ply"));
+  EXPECT_EQ(QueueWhenEmpty(), "");
 }
 
 }  // namespace
