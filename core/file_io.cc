@@ -337,6 +337,15 @@ FileLock::~FileLock() {
 
 bool FileLock::TryLock() { return ::flock(fd_, LOCK_EX | LOCK_NB) == 0; }
 
+std::unique_ptr<FileLock> LockWorkspace(const std::string& folder) {
+  const std::string dir = (fs::path(folder) / ".mvs2").string();
+  CreateDirectories(dir);
+  auto lock = std::make_unique<FileLock>((fs::path(dir) / "lock").string());
+  MVS2_CHECK(lock->TryLock(), folder << ": another mvs2-pipeline or mvs2 sfm is running in this folder ("
+                                     << lock->path() << " is locked)");
+  return lock;
+}
+
 std::string ExecutableDir() {
   std::error_code error;
   const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", error);

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <functional>
 #include <iosfwd>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <utility>
@@ -112,5 +113,10 @@ class FileLock {
   std::string path_;
   int fd_ = -1;
 };
+
+// The lock of a workspace that mvs2-pipeline or `mvs2 sfm` writes: `folder`/.mvs2/lock (the folders created),
+// taken without waiting and held until the returned object goes. Throws naming the folder when another process
+// holds it, so no two of them write one workspace at once.
+std::unique_ptr<FileLock> LockWorkspace(const std::string& folder);
 
 }  // namespace mvs2

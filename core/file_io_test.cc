@@ -127,6 +127,24 @@ TEST(Files, PathRelativeToARoot) {
   EXPECT_EQ(PathRelativeTo((fs::current_path() / "docs/x.md").string(), "."), "docs/x.md");
 }
 
+TEST(Files, AWorkspaceIsLockedOnceAndTheSecondLockNamesTheFolder) {
+  test::TempDir dir;
+  const std::string workspace = dir / "ws";
+  {
+    const std::unique_ptr<FileLock> lock = LockWorkspace(workspace);
+    EXPECT_EQ(lock->path(), workspace + "/.mvs2/lock");
+    try {
+      LockWorkspace(workspace);
+      ADD_FAILURE() << "a second lock of " << workspace;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(workspace + ": another mvs2-pipeline or mvs2 sfm is running in this folder"),
+                std::string::npos)
+          << e.what();
+    }
+  }
+  EXPECT_NE(LockWorkspace(workspace), nullptr);  // free again once the first is gone
+}
+
 TEST(Files, FileLockIsExclusive) {
   test::TempDir dir;
   FileLock lock(dir / "lock");

@@ -1,6 +1,7 @@
 // `mvs2 sfm` (photos to a COLMAP dense workspace through the colmap binary) and `mvs2 view_selection`
 // (stereo/patch-match.cfg from the sparse points).
 #include <iostream>
+#include <memory>
 #include <string>
 
 #include <boost/program_options.hpp>
@@ -8,6 +9,7 @@
 #include "colmap_plugin/colmap_runner.h"
 #include "colmap_plugin/view_selection.h"
 #include "core/error.h"
+#include "core/file_io.h"
 #include "pipelines/commands/command.h"
 
 namespace po = boost::program_options;
@@ -57,6 +59,8 @@ int RunSfmCommand(int argc, char** argv) {
   if (!ParseCommandLine(argc, argv, "Usage: mvs2 sfm --image_path DIR --workspace_path DIR [options]", options, vm)) {
     return 0;
   }
+  // The workspace's lock, as mvs2-pipeline takes it: neither may write a workspace the other is writing.
+  const std::unique_ptr<FileLock> lock = LockWorkspace(workspace_path);
   const colmap::SfmResult result = colmap::RunSfm(image_path, workspace_path, sfm);
   std::cout << colmap::FormatSfmResult(result);
   return 0;

@@ -3,6 +3,7 @@
 // (--sparse) so they do not depend on SfM at tiny sizes; one runs the real SfM. The network is a small
 // untrained model saved by the test: these tests check the plumbing, network/ and the training tests check
 // the depth quality.
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -160,9 +161,10 @@ TEST_F(PipelineTest, RunsEveryStageFromASparseModelAndResumes) {
   const std::string fused = ReadBytes(out + "/fused.ply");
   EXPECT_EQ(fused, ReadBytes(Reference() + "/fused.ply"));
 
-  // Same command: every stage is skipped and nothing is rewritten.
+  // Same command: every stage is skipped and nothing is rewritten. Another --matcher too: the model has its
+  // points, so no matching happens and the undistortion's record leaves the matcher out.
   const auto fused_time = fs::last_write_time(out + "/fused.ply");
-  const test::CommandResult again = FromSparse(Scene("images"), out);
+  const test::CommandResult again = FromSparse(Scene("images"), out, "--matcher sequential");
   ASSERT_EQ(again.exit_code, 0) << again.output;
   for (const char* stage : {"check", "undistort", "depth", "fusion", "report"}) {
     EXPECT_TRUE(std::regex_search(again.output, std::regex(std::string("\\] ") + stage + ": done before, skipped")))
@@ -219,6 +221,13 @@ TEST_F(PipelineTest, AModelWithoutPointsIsTriangulatedWithItsPosesHeld) {
     EXPECT_LT((result.images[k].pose.center() - image.pose.center()).norm(), 1e-6) << image.name;
   }
   EXPECT_EQ(CountFiles(out + "/stereo/depth_maps", ".geometric.bin"), 12);
+
+  // The points came from matched features: another matcher makes other points, so the undistortion runs again.
+  const test::CommandResult other_matcher =
+      Pipeline(tmp / "scene/images", out, "--sparse " + Quote(poses_only) + " --stop_after undistort --matcher sequential");
+  ASSERT_EQ(other_matcher.exit_code, 0) << other_matcher.output;
+  EXPECT_NE(other_matcher.output.find("undistort: done in"), std::string::npos) << other_matcher.output;
+  EXPECT_NE(ReadFile(out + "/.mvs2/undistort.done").find("sequential"), std::string::npos);
 }
 
 TEST_F(PipelineTest, AKilledRunLeavesNothingARerunTrusts) {
@@ -247,7 +256,7 @@ TEST_F(PipelineTest, AKilledRunLeavesNothingARerunTrusts) {
 }
 
 // --overwrite takes OUT's lock before it removes anything: a pipeline still running there keeps its work (and
-// its lock), and the second run stops with one line.
+// its lock), and the second run stops with one line; so does `mvs2 sfm` on that folder.
 TEST_F(PipelineTest, OverwriteNeverRemovesTheWorkOfARunningPipeline) {
   test::TempDir tmp;
   const std::string out = tmp / "out";
@@ -256,7 +265,16 @@ TEST_F(PipelineTest, OverwriteNeverRemovesTheWorkOfARunningPipeline) {
   fs::remove(tmp / "other/0006.png");  // other photos: --overwrite would replace the reconstruction
   FileLock running(out + "/.mvs2/lock");  // what a running mvs2-pipeline holds
   ASSERT_TRUE(running.TryLock());
-  ExpectOneLineError(FromSparse(tmp / "other", out, "--overwrite"), "another mvs2-pipeline is running in this folder");
+  ExpectOneLineError(FromSparse(tmp / "other", out, "--overwrite"),
+                     "another mvs2-pipeline or mvs2 sfm is running in this folder");
+  // `mvs2 sfm` takes the same lock: it would rewrite the database, the model and the images under the pipeline.
+  const test::CommandResult sfm = test::RunCommand(Quote(test::BuildPath("pipelines/mvs2")) + " sfm --image_path " +
+                                                   Quote(tmp / "other") + " --workspace_path " + Quote(out) + " 2>&1");
+  EXPECT_NE(sfm.exit_code, 0) << sfm.output;
+  EXPECT_EQ(sfm.output.rfind("error: ", 0), 0u) << sfm.output;
+  EXPECT_EQ(std::count(sfm.output.begin(), sfm.output.end(), '\n'), 1) << sfm.output;
+  EXPECT_NE(sfm.output.find(out + ": another mvs2-pipeline or mvs2 sfm is running in this folder"), std::string::npos)
+      << sfm.output;
   for (const char* file : {"fused.ply", "fused.ply.vis", "report.html", ".mvs2/depth.done", ".mvs2/lock"}) {
     EXPECT_TRUE(fs::exists(fs::path(out) / file)) << file;
   }

@@ -184,10 +184,7 @@ void Pipeline::PrepareOutput(const std::string& fingerprint, std::unique_ptr<Fil
   }
   // The folder's lock before anything is removed: --overwrite must not pull the work of a running pipeline away
   // from under it (nor its lock, which would let a third one in).
-  CreateDirectories((out / ".mvs2").string());
-  *lock = std::make_unique<FileLock>((out / ".mvs2" / "lock").string());
-  MVS2_CHECK((*lock)->TryLock(),
-             out_ << ": another mvs2-pipeline is running in this folder (" << (*lock)->path() << " is locked)");
+  *lock = LockWorkspace(out_);
   if (replace) {
     log() << "mvs2-pipeline: --overwrite: removing the previous reconstruction in " << out_ << std::endl;
     for (const char* name : kOwnedPaths) {
@@ -297,12 +294,19 @@ std::vector<Pipeline::Stage> Pipeline::BuildStages(const std::string& fingerprin
                       [this, needed]() { return needed(2.0 * image_bytes_ / kGb + 0.2); }});
   } else {
     const std::string model = colmap::ResolveSparseModelPath(options_.sparse_path);
-    stages.push_back({"undistort", "undistortion of the given model (colmap)",
-                      {{"sparse", fs::absolute(model).string()},
-                       {"model_hash", ModelHash(model)},
-                       {"max_image_size", std::to_string(p.max_image_size)},
-                       {"mask_path", mask_path},
-                       {"masks_hash", masks_hash}},
+    KeyValues undistort_options = {{"sparse", fs::absolute(model).string()},
+                                   {"model_hash", ModelHash(model)},
+                                   {"max_image_size", std::to_string(p.max_image_size)},
+                                   {"mask_path", mask_path},
+                                   {"masks_hash", masks_hash}};
+    // A model without 3D points gets them from features matched as SfM matches them (TriangulateKnownPoses):
+    // the matcher (and a given tree) then shapes the model. With points it plays no part, and another
+    // --matcher reruns nothing.
+    if (colmap::ReadSparseModel(model).points3D.empty()) {
+      undistort_options.push_back({"matcher", matcher});
+      if (!vocab_tree.empty()) undistort_options.push_back({"vocab_tree", vocab_tree});
+    }
+    stages.push_back({"undistort", "undistortion of the given model (colmap)", undistort_options,
                       [this](StageRecord* r) { RunUndistortStage(r); },
                       [this](const StageRecord& r) { RestoreRegistration(r); },
                       [this, needed]() { return needed(2.0 * image_bytes_ / kGb + 0.1); }});
