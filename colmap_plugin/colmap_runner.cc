@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <chrono>
 #include <cstdlib>
@@ -18,6 +19,7 @@
 #include <fstream>
 #include <functional>
 #include <iomanip>
+#include <map>
 #include <sstream>
 
 #include "colmap_plugin/dense_io.h"
@@ -94,6 +96,11 @@ Step MatcherStep(const SfmOptions& options, const std::string& matcher, const st
   if (matcher == "exhaustive") return {"exhaustive_matcher", common};
   if (matcher == "sequential") {
     common.insert(common.end(), {"--SequentialMatching.overlap", std::to_string(options.sequential_overlap)});
+    if (!vocab_tree.empty()) {
+      // Loop detection: every 10th image also with its most similar images by the tree (COLMAP's defaults).
+      common.insert(common.end(), {"--SequentialMatching.loop_detection", "1", "--SequentialMatching.vocab_tree_path",
+                                   vocab_tree});
+    }
     return {"sequential_matcher", common};
   }
   if (matcher == "vocab_tree") {
@@ -363,6 +370,89 @@ double GpsSpread(const std::vector<DatabaseImage>& images) {
   return 2.0 * radius;
 }
 
+// Whether the names, in their (sorted) order, are one numbered sequence: the same text around one run of digits
+// (the last of each name), the numbers increasing ("frame_0001.png", "frame_0002.png", ...).
+bool IsNumberedSequence(const std::vector<std::string>& names) {
+  std::string prefix, suffix;
+  long long previous = -1;
+  for (size_t i = 0; i < names.size(); ++i) {
+    const std::string& name = names[i];
+    const size_t end = name.find_last_of("0123456789");
+    if (end == std::string::npos) return false;
+    size_t begin = end;
+    while (begin > 0 && std::isdigit(static_cast<unsigned char>(name[begin - 1]))) --begin;
+    if (end + 1 - begin > 15) return false;
+    const std::string before = name.substr(0, begin), after = name.substr(end + 1);
+    const long long number = std::stoll(name.substr(begin, end + 1 - begin));
+    if (i == 0) {
+      prefix = before;
+      suffix = after;
+    } else if (before != prefix || after != suffix || number <= previous) {
+      return false;
+    }
+    previous = number;
+  }
+  return names.size() >= 2;
+}
+
+// The probe of a numbered sequence: pairs matched and verified with at least kProbeMinInliers inliers among
+// kProbePairs consecutive pairs and kProbePairs far-apart pairs (half the sequence apart).
+constexpr size_t kProbePairs = 20;
+constexpr int kProbeMinInliers = 30;
+struct SequenceProbe {
+  size_t consecutive = 0, consecutive_good = 0, far = 0, far_good = 0;
+  // Video frames, or photos taken along a path: neighbours in the sequence overlap, distant ones do not.
+  bool sequential() const { return consecutive_good * 10 >= consecutive * 8 && far_good * 10 <= far * 3; }
+};
+
+// Matches the probe's pairs into `database` (colmap matches_importer with a pair list written to `work_dir`; the
+// pairs stay there, and the matcher that runs next skips them) and counts those that match well.
+SequenceProbe ProbeSequence(const SfmOptions& options, const std::string& database,
+                            const std::vector<std::string>& names, const std::string& work_dir,
+                            const std::function<void(Step&)>& run) {
+  const size_t n = names.size();
+  std::vector<std::pair<size_t, size_t>> consecutive, far;
+  const size_t num_consecutive = std::min(kProbePairs, n - 1), num_far = std::min(kProbePairs, n / 2);
+  for (size_t k = 0; k < num_consecutive; ++k) {
+    const size_t i = k * (n - 1) / num_consecutive;
+    consecutive.push_back({i, i + 1});
+  }
+  for (size_t k = 0; k < num_far; ++k) {
+    const size_t i = k * (n / 2) / num_far;
+    far.push_back({i, i + n / 2});
+  }
+  std::ostringstream list;
+  for (const auto& pairs : {consecutive, far}) {
+    for (const auto& [a, b] : pairs) list << names[a] << " " << names[b] << "\n";
+  }
+  const std::string list_path = (fs::path(work_dir) / "sequence_probe_pairs.txt").string();
+  WriteTextFileAtomic(list_path, list.str());
+  Step step{"matches_importer",
+            {"--database_path", database, "--match_list_path", list_path, "--match_type", "pairs",
+             "--SiftMatching.use_gpu", "0", "--SiftMatching.num_threads", std::to_string(options.num_threads)}};
+  run(step);
+  std::map<std::string, uint64_t> ids;
+  for (const DatabaseImage& image : ReadDatabaseImages(database)) ids[image.name] = image.image_id;
+  std::map<uint64_t, int> inliers;
+  QueryDatabase(database, "SELECT pair_id, rows FROM two_view_geometries", "the two-view geometries",
+                [&](sqlite3_stmt* statement) {
+                  inliers[static_cast<uint64_t>(sqlite3_column_int64(statement, 0))] =
+                      sqlite3_column_int(statement, 1);
+                });
+  const auto good = [&](const std::pair<size_t, size_t>& pair) {
+    const uint64_t a = ids[names[pair.first]], b = ids[names[pair.second]];
+    const uint64_t pair_id = std::min(a, b) * 2147483647ull + std::max(a, b);  // colmap's pair id
+    const auto it = inliers.find(pair_id);
+    return it != inliers.end() && it->second >= kProbeMinInliers;
+  };
+  SequenceProbe probe;
+  probe.consecutive = consecutive.size();
+  probe.far = far.size();
+  for (const auto& pair : consecutive) probe.consecutive_good += good(pair) ? 1 : 0;
+  for (const auto& pair : far) probe.far_good += good(pair) ? 1 : 0;
+  return probe;
+}
+
 struct Matching {
   MatcherChoice choice;
   std::string vocab_tree;
@@ -386,7 +476,25 @@ Matching RunMatching(const SfmOptions& options, const std::string& database, con
     spread = GpsSpread(images);
   }
   matching.choice = ChooseMatcher(options, names.size(), matching.with_gps, spread);
-  if (matching.choice.matcher == "vocab_tree") {
+  // auto between exhaustive's limit and a tree: names in one numbered sequence may be video frames, or a camera's
+  // numbered photos of an unordered set, which names cannot tell apart; a few matched pairs can.
+  bool loop_detection = false;
+  if (options.matcher == "auto" && matching.choice.matcher == "vocab_tree" && IsNumberedSequence(names)) {
+    const SequenceProbe probe = ProbeSequence(options, database, names, fs::path(database).parent_path().string(), run);
+    std::ostringstream why;
+    why << "; the names are one numbered sequence, and of " << probe.consecutive << " consecutive pairs "
+        << probe.consecutive_good << " match, of " << probe.far << " pairs half the sequence apart " << probe.far_good
+        << " (at least " << kProbeMinInliers << " inliers)";
+    if (probe.sequential()) {
+      matching.choice.matcher = "sequential";
+      why << ": a sequence, with loop detection";
+      loop_detection = true;
+    } else {
+      why << ": not a sequence";
+    }
+    matching.choice.reason += why.str();
+  }
+  if (matching.choice.matcher == "vocab_tree" || loop_detection) {
     if (!options.vocab_tree_path.empty()) {
       matching.vocab_tree = fs::absolute(options.vocab_tree_path).string();
       matching.origin = "given";

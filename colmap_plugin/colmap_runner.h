@@ -49,7 +49,7 @@ struct SfmOptions {
   // Which image pairs are matched (docs/PIPELINE.md, "Matching"):
   //   "exhaustive"  every pair, n(n-1)/2: best for small unordered sets, quadratic in time.
   //   "sequential"  each image with its `sequential_overlap` successors in file-name order (video frames,
-  //                 photos taken along a path); no loop closure.
+  //                 photos taken along a path); no loop closure when asked for by name (auto's has it).
   //   "vocab_tree"  each image with the `vocab_tree_num_images` images most similar to it by a vocabulary tree
   //                 of SIFT words (colmap vocab_tree_matcher): at most n * vocab_tree_num_images pairs. The tree
   //                 is `vocab_tree_path` when given, else built from this scene's own features (colmap
@@ -58,8 +58,11 @@ struct SfmOptions {
   //                 EXIF, up to `spatial_max_distance` metres (colmap spatial_matcher); images without GPS get
   //                 no pairs.
   //   "auto"        exhaustive up to exhaustive_max_images images; above, spatial when every image has a GPS
-  //                 position and they span at least kAutoSpatialMinSpreadMetres, else vocab_tree. Never
-  //                 sequential: file names do not tell video frames from a camera's numbered photos.
+  //                 position and they span at least kAutoSpatialMinSpreadMetres; else, when the names are one
+  //                 numbered sequence, a probe (a few consecutive and far-apart pairs matched with colmap
+  //                 matches_importer) decides: sequential with loop detection through the tree when consecutive
+  //                 pairs match and far ones do not (video frames), else vocab_tree. File names alone do not tell
+  //                 video frames from a camera's numbered photos of an unordered set.
   std::string matcher = "auto";
   // 150 images: exhaustive's n(n-1)/2 = 11,175 pairs are about what the vocabulary tree matches at its default
   // 50 neighbours (up to 7,500 pairs, plus building the tree); the crossing is near 2 * vocab_tree_num_images.

@@ -34,7 +34,8 @@ int RunSfmCommand(int argc, char** argv) {
        "one camera shared by all photos")
       ("SfM.matcher", po::value<std::string>(&sfm.matcher)->default_value(sfm.matcher),
        "auto, exhaustive, sequential, vocab_tree or spatial (auto: exhaustive up to SfM.exhaustive_max_images "
-       "photos; above, spatial when every photo has GPS, else vocab_tree)")
+       "photos; above, spatial when every photo has GPS, else sequential when the names are one numbered sequence "
+       "and a probe of a few pairs finds consecutive photos matching and far ones not, else vocab_tree)")
       ("SfM.exhaustive_max_images", po::value<int>(&sfm.exhaustive_max_images)->default_value(
            sfm.exhaustive_max_images), "auto matcher: exhaustive up to this many photos")
       ("SfM.sequential_overlap", po::value<int>(&sfm.sequential_overlap)->default_value(sfm.sequential_overlap),

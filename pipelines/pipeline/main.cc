@@ -65,7 +65,8 @@ int main(int argc, char** argv) {
     ("single_camera", po::value(&single_camera)->default_value(single_camera), "1: one camera for all photos, 0: one per photo")
     ("matcher", po::value(&options.matcher)->default_value(options.matcher),
      "auto | exhaustive | sequential | vocab_tree | spatial (auto: exhaustive up to --exhaustive_max_images photos; "
-     "above, spatial when every photo has GPS, else vocab_tree)")
+     "above, spatial when every photo has GPS, else sequential when the names are one numbered sequence and a "
+     "probe of a few pairs finds consecutive photos matching and far ones not, else vocab_tree)")
     ("exhaustive_max_images", po::value(&options.exhaustive_max_images)->default_value(options.exhaustive_max_images),
      "auto matcher: match every pair up to this many photos")
     ("vocab_tree_path", po::value(&options.vocab_tree_path),
