@@ -459,7 +459,12 @@ TEST_F(PipelineTest, TheMatcherIsSaidAndRecordedAndAnotherOneRerunsSfm) {
   const std::string images = tmp / "scene/images", out = tmp / "out";
   const test::CommandResult tree = Pipeline(images, out, "--stop_after sfm --exhaustive_max_images 8");
   ASSERT_EQ(tree.exit_code, 0) << tree.output;
-  EXPECT_NE(tree.output.find("vocab_tree matcher (auto: 12 images, more than 8)"), std::string::npos) << tree.output;
+  // The ring's views are named in order: auto's probe finds a sequence, matched sequentially with loop detection
+  // through the tree built from the photos.
+  EXPECT_NE(tree.output.find("sequential matcher (auto: 12 images, more than 8; the names are one numbered sequence"),
+            std::string::npos)
+      << tree.output;
+  EXPECT_NE(tree.output.find(": a sequence, with loop detection)"), std::string::npos) << tree.output;
   EXPECT_NE(tree.output.find("(built)"), std::string::npos) << tree.output;
   ASSERT_TRUE(fs::is_directory(out + "/.mvs2/vocab_tree"));
   ASSERT_EQ(CountFiles(out + "/.mvs2/vocab_tree", ".bin"), 1);
