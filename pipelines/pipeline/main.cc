@@ -69,7 +69,8 @@ int main(int argc, char** argv) {
     ("single_camera", po::value(&single_camera)->default_value(single_camera), "1: one camera for all photos, 0: one per photo")
     ("matcher", po::value(&options.matcher)->default_value(options.matcher),
      "auto | exhaustive | sequential | vocab_tree | spatial (auto: exhaustive up to --exhaustive_max_images photos; "
-     "above, spatial when every photo has GPS, else vocab_tree)")
+     "above, spatial when every photo has GPS, else sequential when the names are one numbered sequence and a "
+     "probe of a few pairs finds consecutive photos matching and far ones not, else vocab_tree)")
     ("exhaustive_max_images", po::value(&options.exhaustive_max_images)->default_value(options.exhaustive_max_images),
      "auto matcher: match every pair up to this many photos")
     ("vocab_tree_path", po::value(&options.vocab_tree_path),
@@ -93,7 +94,9 @@ int main(int argc, char** argv) {
      "slurm: reference images per depth job")
     ("slurm_num_tiles", po::value(&options.slurm_num_tiles)->default_value(options.slurm_num_tiles),
      "slurm: fusion tiles (0 = one per 4 depth chunks)")
-    ("slurm_args", po::value(&options.slurm_args), "slurm: more sbatch arguments, split at spaces (\"--mem=8G --time=2:00:00\")")
+    ("slurm_args", po::value(&options.slurm_args),
+     "slurm: more sbatch arguments, split into words as a shell splits them, with its single and double quotes and "
+     "backslashes (\"--mem=8G --time=2:00:00 --comment='two words'\")")
     ("slurm_poll_seconds", po::value(&options.slurm_poll_seconds)->default_value(options.slurm_poll_seconds),
      "slurm: how often the workspace is read while following the jobs")
     ("detach", po::bool_switch(&options.detach), "slurm: submit and return; rerun the same command to follow or see the result");
