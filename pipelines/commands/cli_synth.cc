@@ -26,14 +26,15 @@ int RunSynth(int argc, char** argv) {
       ("scene", po::value<std::string>(&o.scene)->default_value(o.scene), "objects, blocks, terrain or mesh")
       ("mesh", po::value<std::string>(&o.mesh_path), "scene mesh: the OBJ file (e.g. ../shared/data/meshes/spot/spot_triangulated.obj)")
       ("texture", po::value<std::string>(&o.texture_path), "scene mesh: its texture image (needs UVs in the OBJ)")
-      ("path", po::value<std::string>(&o.path)->default_value(o.path), "camera path: ring, hemisphere or forward")
+      ("path", po::value<std::string>(&o.path)->default_value(o.path), "camera path: ring, hemisphere, forward or street (a line of cameras looking sideways at the scene's objects "
+       "repeated along it, a fixed step apart: more views make a longer street)")
       ("views", po::value<int>(&o.num_views)->default_value(o.num_views), "number of views")
       ("width", po::value<int>(&o.width)->default_value(o.width), "image width")
       ("height", po::value<int>(&o.height)->default_value(o.height), "image height")
       ("fov", po::value<double>(&o.fov_deg)->default_value(o.fov_deg), "horizontal field of view, degrees")
       ("distance_factor", po::value<double>(&o.distance_factor)->default_value(o.distance_factor),
        "camera distance in object radii; 0 = frame the objects")
-      ("elevation", po::value<double>(&o.elevation_deg)->default_value(o.elevation_deg), "ring/forward elevation, degrees")
+      ("elevation", po::value<double>(&o.elevation_deg)->default_value(o.elevation_deg), "ring/forward/street elevation, degrees")
       ("seed", po::value<uint64_t>(&o.seed)->default_value(o.seed), "random seed (textures, layout, gains, noise)")
       ("supersample", po::value<int>(&o.supersample)->default_value(o.supersample), "N x N rays per pixel")
       ("shadows", po::value<bool>(&o.shadows)->default_value(o.shadows), "cast shadows (1/0)")
@@ -51,7 +52,7 @@ int RunSynth(int argc, char** argv) {
   // clang-format on
   po::variables_map vm;
   if (!ParseCommandLine(argc, argv,
-                        "Usage: mvs2 synth --out DIR [--scene objects|blocks|terrain|mesh] [--path ring|hemisphere|forward] ...\n"
+                        "Usage: mvs2 synth --out DIR [--scene objects|blocks|terrain|mesh] [--path ring|hemisphere|forward|street] ...\n"
                         "Renders a synthetic scene with exact cameras, sparse points, depth, normals, dense surface\n"
                         "samples and occlusion masks. With no other flags: the 16-view 640x480 demo ring.",
                         options, vm)) {

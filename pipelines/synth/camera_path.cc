@@ -15,7 +15,8 @@ constexpr double kDeg = kPi / 180.0;
 
 void CameraPathSpec::Check() const {
   MVS2_CHECK(std::find(CameraPathKinds().begin(), CameraPathKinds().end(), kind) != CameraPathKinds().end(),
-             "camera path: unknown kind '" << kind << "' (ring, hemisphere, forward)");
+             "camera path: unknown kind '" << kind << "' (ring, hemisphere, forward, street)");
+  MVS2_CHECK(street_step >= 0, "camera path: street_step must be 0 (automatic) or positive, got " << street_step);
   MVS2_CHECK(num_views >= 2, "camera path: num_views must be at least 2, got " << num_views);
   MVS2_CHECK(distance > 0, "camera path: distance must be positive, got " << distance);
   MVS2_CHECK(elevation_deg > -80 && elevation_deg < 80, "camera path: elevation_deg must be in (-80, 80), got " << elevation_deg);
@@ -24,8 +25,10 @@ void CameraPathSpec::Check() const {
                                                                                     << max_elevation_deg);
 }
 
+double CameraPathSpec::StreetStep() const { return street_step > 0 ? street_step : 0.12 * distance; }
+
 const std::vector<std::string>& CameraPathKinds() {
-  static const std::vector<std::string> kinds = {"ring", "hemisphere", "forward"};
+  static const std::vector<std::string> kinds = {"ring", "hemisphere", "forward", "street"};
   return kinds;
 }
 
@@ -54,6 +57,16 @@ std::vector<Pose> MakeCameraPath(const CameraPathSpec& spec) {
       const double elevation = std::asin(s0 + (s1 - s0) * (i + 0.5) / n);
       const Eigen::Vector3d eye = on_sphere(golden * i - kPi / 2, elevation, spec.distance);
       poses.push_back(Pose::LookAt(eye, spec.target, up));
+    }
+  } else if (spec.kind == "street") {
+    const double step = spec.StreetStep(), elevation = spec.elevation_deg * kDeg;
+    for (int i = 0; i < n; ++i) {
+      Eigen::Vector3d look_at = spec.target;
+      look_at.x() += step * (i - 0.5 * (n - 1));
+      Eigen::Vector3d eye = look_at;
+      eye.y() -= spec.distance * std::cos(elevation);
+      eye.z() += spec.distance * std::sin(elevation);
+      poses.push_back(Pose::LookAt(eye, look_at, up));
     }
   } else {
     // From 1.35x to 0.75x the distance along the -Y direction, at the ring's elevation, swaying sideways so

@@ -325,6 +325,57 @@ std::string CylinderWall::ToJson() const {
   return "{\"type\": \"backdrop_wall\", \"radius\": " + Num(radius_) + ", \"height\": " + Num(height_) + "}";
 }
 
+// ---------------------------------------------------------------------------------------------- Rectangle
+
+Rectangle::Rectangle(const Eigen::Vector3d& corner, const Eigen::Vector3d& edge_u, const Eigen::Vector3d& edge_v,
+                     std::string kind)
+    : corner_(corner), edge_u_(edge_u), edge_v_(edge_v), kind_(std::move(kind)) {
+  MVS2_CHECK(edge_u.norm() > 0 && edge_v.norm() > 0, kind_ << " rectangle: edges must have positive length, got "
+                                                           << edge_u.norm() << " and " << edge_v.norm());
+  MVS2_CHECK(std::abs(edge_u.normalized().dot(edge_v.normalized())) < 1e-9,
+             kind_ << " rectangle: edges must be perpendicular, got cosine " << edge_u.normalized().dot(edge_v.normalized()));
+  normal_ = edge_u.cross(edge_v).normalized();
+}
+
+bool Rectangle::Intersect(const Ray& ray, double t_min, double t_max, SurfaceHit* hit) const {
+  const double denominator = normal_.dot(ray.dir);
+  if (std::abs(denominator) < 1e-300) return false;
+  const double t = normal_.dot(corner_ - ray.origin) / denominator;
+  if (t <= t_min || t >= t_max) return false;
+  const Eigen::Vector3d offset = ray.origin + t * ray.dir - corner_;
+  const double a = offset.dot(edge_u_) / edge_u_.squaredNorm();
+  const double b = offset.dot(edge_v_) / edge_v_.squaredNorm();
+  if (a < 0 || a > 1 || b < 0 || b > 1) return false;
+  hit->t = t;
+  // On the plane exactly, as Disc does, so that a sample and a hit of one point agree.
+  hit->point = corner_ + a * edge_u_ + b * edge_v_;
+  hit->normal = FaceRay(normal_, ray.dir);
+  hit->shading_normal = hit->normal;
+  return true;
+}
+
+Eigen::AlignedBox3d Rectangle::Bounds() const {
+  Eigen::AlignedBox3d box(corner_);
+  box.extend(corner_ + edge_u_);
+  box.extend(corner_ + edge_v_);
+  box.extend(corner_ + edge_u_ + edge_v_);
+  return box;
+}
+
+double Rectangle::Area() const { return edge_u_.norm() * edge_v_.norm(); }
+
+void Rectangle::Sample(std::mt19937_64& rng, Eigen::Vector3d* point, Eigen::Vector3d* normal) const {
+  const double a = UniformUnit(rng);
+  const double b = UniformUnit(rng);
+  *point = corner_ + a * edge_u_ + b * edge_v_;
+  *normal = normal_;
+}
+
+std::string Rectangle::ToJson() const {
+  return "{\"type\": \"" + kind_ + "\", \"corner\": " + Vec(corner_) + ", \"edge_u\": " + Vec(edge_u_) +
+         ", \"edge_v\": " + Vec(edge_v_) + "}";
+}
+
 // ---------------------------------------------------------------------------------------------- TriangleMesh
 
 TriangleMesh::TriangleMesh(std::vector<Eigen::Vector3d> vertices, std::vector<Eigen::Vector3i> faces,

@@ -124,6 +124,23 @@ class CylinderWall : public Shape {
   double radius_, height_;
 };
 
+// A flat rectangle (a parallelogram with perpendicular edges): the points corner + a * edge_u + b * edge_v for a, b
+// in [0, 1]. Two-sided; its sampled normal is edge_u x edge_v. The street's ground strip and facade wall; `kind`
+// names it in scene.json.
+class Rectangle : public Shape {
+ public:
+  Rectangle(const Eigen::Vector3d& corner, const Eigen::Vector3d& edge_u, const Eigen::Vector3d& edge_v, std::string kind);
+  bool Intersect(const Ray& ray, double t_min, double t_max, SurfaceHit* hit) const override;
+  Eigen::AlignedBox3d Bounds() const override;
+  double Area() const override;
+  void Sample(std::mt19937_64& rng, Eigen::Vector3d* point, Eigen::Vector3d* normal) const override;
+  std::string ToJson() const override;
+
+ private:
+  Eigen::Vector3d corner_, edge_u_, edge_v_, normal_;
+  std::string kind_;
+};
+
 // A triangle mesh with optional per-vertex texture coordinates, accelerated by a bounding-volume hierarchy
 // (median split on the longest axis, up to 4 triangles per leaf).
 class TriangleMesh : public Shape {

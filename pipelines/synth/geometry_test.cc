@@ -58,6 +58,19 @@ TEST(SynthGeometry, AnalyticHitsAtKnownPoints) {
   EXPECT_NEAR(hit.t, 4.0, 1e-12);
   EXPECT_NEAR(hit.normal.y(), -1.0, 1e-12);
   EXPECT_FALSE(wall.Intersect(MakeRay({0, 0, 1}, {0, 1, 10}), 0, 1e9, &hit));  // over the top
+
+  // A facade: x in [-1, 9], z in [0, 3], at y = 2, hit from either side.
+  const Rectangle facade(Eigen::Vector3d(-1, 2, 0), Eigen::Vector3d(10, 0, 0), Eigen::Vector3d(0, 0, 3), "facade_wall");
+  ASSERT_TRUE(facade.Intersect(MakeRay({8, -1, 2.5}, {0, 1, 0}), 0, 1e9, &hit));
+  EXPECT_NEAR(hit.t, 3.0, 1e-12);
+  EXPECT_NEAR((hit.point - Eigen::Vector3d(8, 2, 2.5)).norm(), 0, 1e-12);
+  EXPECT_NEAR(hit.normal.y(), -1.0, 1e-12);
+  ASSERT_TRUE(facade.Intersect(MakeRay({0, 5, 1}, {0, -1, 0}), 0, 1e9, &hit));
+  EXPECT_NEAR(hit.normal.y(), 1.0, 1e-12);
+  EXPECT_FALSE(facade.Intersect(MakeRay({9.5, -1, 1}, {0, 1, 0}), 0, 1e9, &hit));  // past its end
+  EXPECT_FALSE(facade.Intersect(MakeRay({0, -1, 3.5}, {0, 1, 0}), 0, 1e9, &hit));  // over its top
+  EXPECT_FALSE(facade.Intersect(MakeRay({0, -1, 1}, {0, 1, 0}), 0, 2.9, &hit));    // beyond t_max
+  EXPECT_THROW(Rectangle(Eigen::Vector3d::Zero(), Eigen::Vector3d(1, 0, 0), Eigen::Vector3d(1, 1, 0), "bad"), Error);
 }
 
 // Samples of convex shapes lie on their surface: a ray from outside along -normal meets the shape there.
@@ -66,6 +79,8 @@ TEST(SynthGeometry, SamplesLieOnTheSurfaceWithOutwardNormals) {
   shapes.push_back(std::make_unique<Sphere>(Eigen::Vector3d(0.3, -0.2, 1.0), 0.7));
   shapes.push_back(std::make_unique<Box>(Eigen::Vector3d(0.1, 0.2, 0.5), Eigen::Vector3d(0.4, 0.3, 0.5), 0.7));
   shapes.push_back(std::make_unique<Cylinder>(Eigen::Vector3d(0, 0, 0), 0.5, 1.5));
+  shapes.push_back(std::make_unique<Rectangle>(Eigen::Vector3d(-2, 1, 0), Eigen::Vector3d(4, 0, 0),
+                                               Eigen::Vector3d(0, 0, 1.5), "facade_wall"));
   std::mt19937_64 rng(5);
   for (const auto& shape : shapes) {
     for (int k = 0; k < 500; ++k) {
@@ -150,12 +165,15 @@ TEST(SynthCameraPath, PathsHaveTheirShapeAndLookAtTheTarget) {
     ASSERT_EQ(poses.size(), 12u);
     double previous_distance = 1e9;
     for (size_t i = 0; i < poses.size(); ++i) {
-      const Eigen::Vector3d offset = poses[i].center() - spec.target;
+      // A street's camera looks at the point of the target's line straight across from it.
+      Eigen::Vector3d target = spec.target;
+      if (kind == "street") target.x() = poses[i].center().x();
+      const Eigen::Vector3d offset = poses[i].center() - target;
       const double distance = offset.norm();
       const double elevation = std::asin(offset.z() / distance) * 180 / M_PI;
       // The target is straight ahead and the image's up is world up.
-      EXPECT_NEAR(poses[i].apply(spec.target).head<2>().norm(), 0.0, 1e-9) << kind;
-      EXPECT_GT(poses[i].apply(spec.target).z(), 0) << kind;
+      EXPECT_NEAR(poses[i].apply(target).head<2>().norm(), 0.0, 1e-9) << kind;
+      EXPECT_GT(poses[i].apply(target).z(), 0) << kind;
       EXPECT_LT((poses[i].R() * Eigen::Vector3d::UnitZ()).y(), 0) << kind << ": world up must point up in the image";
       if (kind == "ring") {
         EXPECT_NEAR(distance, 5.0, 1e-9);
@@ -164,10 +182,32 @@ TEST(SynthCameraPath, PathsHaveTheirShapeAndLookAtTheTarget) {
         EXPECT_NEAR(distance, 5.0, 1e-9);
         EXPECT_GE(elevation, spec.min_elevation_deg);
         EXPECT_LE(elevation, spec.max_elevation_deg);
+      } else if (kind == "street") {
+        EXPECT_NEAR(distance, 5.0, 1e-9);
+        EXPECT_NEAR(elevation, spec.elevation_deg, 1e-9);
+        // Sideways: the viewing direction is across the line of cameras (+X), towards +Y.
+        EXPECT_NEAR(poses[i].viewing_direction().x(), 0.0, 1e-12);
+        EXPECT_GT(poses[i].viewing_direction().y(), 0.5);
       } else {
         EXPECT_LT(distance, previous_distance) << "forward path must approach the target";
         previous_distance = distance;
       }
+    }
+    if (kind == "street") {
+      // On one line along +X, a fixed step apart, centred on the target.
+      EXPECT_NEAR(spec.StreetStep(), 0.6, 1e-12);
+      EXPECT_NEAR(spec.StreetLength(), 0.6 * 11, 1e-12);
+      for (size_t i = 0; i < poses.size(); ++i) {
+        const Eigen::Vector3d from_first = poses[i].center() - poses[0].center();
+        EXPECT_NEAR(from_first.x(), 0.6 * i, 1e-9);
+        EXPECT_NEAR(from_first.tail<2>().norm(), 0.0, 1e-9);
+      }
+      EXPECT_NEAR(0.5 * (poses.front().center().x() + poses.back().center().x()), spec.target.x(), 1e-9);
+      CameraPathSpec wider = spec;
+      wider.street_step = 0.25;
+      EXPECT_NEAR((MakeCameraPath(wider)[1].center() - MakeCameraPath(wider)[0].center()).norm(), 0.25, 1e-12);
+      wider.street_step = -1;
+      EXPECT_THROW(MakeCameraPath(wider), Error);
     }
     if (kind == "ring") {
       // Evenly spaced: neighbouring centres all equally far apart.

@@ -135,7 +135,7 @@ void SynthOptions::Check() const {
              "synth: unknown scene '" << scene << "' (objects, blocks, terrain, mesh)");
   MVS2_CHECK(scene != "mesh" || !mesh_path.empty(), "synth: scene 'mesh' needs mesh_path (--mesh)");
   MVS2_CHECK(std::find(CameraPathKinds().begin(), CameraPathKinds().end(), path) != CameraPathKinds().end(),
-             "synth: unknown camera path '" << path << "' (ring, hemisphere, forward)");
+             "synth: unknown camera path '" << path << "' (ring, hemisphere, forward, street)");
   MVS2_CHECK(num_views >= 2 && num_views <= 9999, "synth: num_views must be in [2, 9999], got " << num_views);
   MVS2_CHECK(width >= 16 && height >= 16 && width <= 16384 && height <= 16384,
              "synth: image size must be in [16, 16384], got " << width << "x" << height);
@@ -209,11 +209,17 @@ SynthSetup MakeSetup(const SynthOptions& options) {
                                               : scene->object_radius / std::sin(half_fov_min);
   const std::vector<Pose> poses = MakeCameraPath(path);
 
-  // The backdrop just beyond the farthest camera: every view sees it behind the objects, and the depth range
-  // (which the backdrop bounds) stays as tight as the cameras allow.
-  double farthest = 0;
-  for (const Pose& pose : poses) farthest = std::max(farthest, pose.center().head<2>().norm());
-  spec.backdrop_radius = std::max(1.3 * farthest, 2.0 * scene->object_radius);
+  if (options.path == "street") {
+    // The first group framed as one scene would be, repeated along the line of cameras (SceneSpec).
+    spec.street_length = path.StreetLength();
+    spec.street_camera_distance = path.distance * std::cos(path.elevation_deg * kPi / 180.0);
+  } else {
+    // The backdrop just beyond the farthest camera: every view sees it behind the objects, and the depth range
+    // (which the backdrop bounds) stays as tight as the cameras allow.
+    double farthest = 0;
+    for (const Pose& pose : poses) farthest = std::max(farthest, pose.center().head<2>().norm());
+    spec.backdrop_radius = std::max(1.3 * farthest, 2.0 * scene->object_radius);
+  }
   scene = std::make_shared<Scene>(BuildScene(spec));
 
   SynthSetup setup;

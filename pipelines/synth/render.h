@@ -25,7 +25,9 @@ struct SynthOptions {
   // For the mesh scene: the OBJ file and its texture image (texture optional: a solid texture otherwise).
   std::string mesh_path;
   std::string texture_path;
-  // Camera path: ring, hemisphere or forward.
+  // Camera path: ring, hemisphere, forward or street (a line of cameras looking sideways at the scene's objects
+  // repeated along it: CameraPathSpec, SceneSpec::street_length; the camera step is fixed, so more views make a
+  // longer street).
   std::string path = "ring";
   int num_views = 16;
   int width = 640;
@@ -34,7 +36,7 @@ struct SynthOptions {
   double fov_deg = 55.0;
   // Camera distance from the target as a multiple of the objects' bounding radius; 0 = frame the objects.
   double distance_factor = 0.0;
-  // Elevation of the ring and the forward path, degrees.
+  // Elevation of the ring, the forward path and the street, degrees.
   double elevation_deg = 25.0;
   // Draws the textures, the layout details, the per-view brightness and the image noise.
   uint64_t seed = 1;

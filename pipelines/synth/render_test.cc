@@ -259,14 +259,19 @@ TEST(SynthRender, EveryPathAndSceneSeesTheObjects) {
       o.width = 64;
       o.height = 48;
       o.supersample = 1;
-      o.num_sparse_points = 400;
+      // A street of 6 views sees a short stretch of a scene that reaches a view's width past both ends (and a
+      // facade higher than they look): the candidates spread over it all, so it needs more for the same count.
+      o.num_sparse_points = path == "street" ? 1600 : 400;
       o.num_gt_points = 0;
       o.occlusion_neighbors = 1;
       o.verbose = false;
       const SynthResult r = RenderScene(o);  // throws when a view misses the objects
       for (const RenderedView& v : r.views) {
         EXPECT_GT(v.object_fraction, 0.05) << scene << "/" << path << " " << v.view.name;
-        const Eigen::Vector3d target = v.view.pose.apply(r.scene->target);
+        // A street's camera looks at the target's line straight across from it.
+        Eigen::Vector3d look_at = r.scene->target;
+        if (path == "street") look_at.x() = v.view.pose.center().x();
+        const Eigen::Vector3d target = v.view.pose.apply(look_at);
         ASSERT_GT(target.z(), 0);
         EXPECT_TRUE(v.view.camera.InImage(v.view.camera.project(target)));
         // Cameras stay inside the backdrop, above the ground.
@@ -275,6 +280,52 @@ TEST(SynthRender, EveryPathAndSceneSeesTheObjects) {
       EXPECT_GT(r.sparse_points.size(), 100u) << scene << "/" << path;
     }
   }
+}
+
+// A street: the scene runs along the line of cameras, a longer sequence makes a longer street at the same step,
+// and each part is seen only by the cameras near it, so the two ends share no point.
+TEST(SynthRender, StreetEndsShareNoPointAndTheStreetGrowsWithTheViews) {
+  SynthOptions o;
+  o.path = "street";
+  o.num_views = 30;
+  o.width = 64;
+  o.height = 48;
+  o.supersample = 1;
+  o.num_sparse_points = 3000;
+  o.num_gt_points = 6000;
+  o.occlusion_neighbors = 1;
+  o.verbose = false;
+  const SynthResult r = RenderScene(o);
+  const int n = o.num_views;
+  const Eigen::Vector3d first = r.views.front().view.pose.center(), last = r.views.back().view.pose.center();
+  const double length = (last - first).norm();
+  // The evaluation region covers the whole line of cameras and more.
+  EXPECT_LT(r.scene->roi.min().x(), first.x());
+  EXPECT_GT(r.scene->roi.max().x(), last.x());
+  for (const std::vector<SurfacePoint>* points : {&r.gt_points, &r.sparse_points}) {
+    ASSERT_GT(points->size(), 500u);
+    int seen_by_first = 0, seen_by_last = 0;
+    size_t most_views = 0;
+    for (const SurfacePoint& p : *points) {
+      const bool by_first = std::find(p.views.begin(), p.views.end(), 0u) != p.views.end();
+      const bool by_last = std::find(p.views.begin(), p.views.end(), static_cast<uint32_t>(n - 1)) != p.views.end();
+      ASSERT_FALSE(by_first && by_last) << "a point at " << p.xyz.transpose() << " is seen by both ends";
+      seen_by_first += by_first;
+      seen_by_last += by_last;
+      most_views = std::max(most_views, p.views.size());
+    }
+    EXPECT_GT(seen_by_first, 10);
+    EXPECT_GT(seen_by_last, 10);
+    EXPECT_LT(most_views, static_cast<size_t>(n / 2)) << "a point is seen by most of the street";
+  }
+  // Twice the views: the same step, twice the length, a longer scene.
+  SynthOptions longer = o;
+  longer.num_views = 2 * n - 1;
+  const SynthSetup setup = MakeSetup(longer);
+  EXPECT_NEAR((setup.views[1].pose.center() - setup.views[0].pose.center()).norm(), length / (n - 1), 1e-9);
+  EXPECT_NEAR((setup.views.back().pose.center() - setup.views.front().pose.center()).norm(), 2 * length, 1e-9);
+  EXPECT_GT(setup.scene->roi.sizes().x(), r.scene->roi.sizes().x() + 0.9 * length);
+  EXPECT_GT(setup.scene->size(), r.scene->size());
 }
 
 TEST(SynthRender, WrittenModelReadsBackWithTracksAndMaps) {

@@ -84,6 +84,14 @@ struct SceneSpec {
   std::string texture_path;  // for "mesh": its texture image; empty = a solid texture
   // Radius of the backdrop wall; 0 = automatic (so it lies beyond the cameras).
   double backdrop_radius = 0.0;
+  // A street (the "street" camera path) when positive: the kind's objects, as one group, repeated along +X (each
+  // copy with its own seed) far enough past both ends of a line of cameras this long, centred on the first
+  // group, on a long ground strip in front of a facade wall behind the objects instead of the disc and the
+  // cylindrical backdrop. `target` and `object_radius` stay those of the first group, `roi` covers them all.
+  double street_length = 0.0;
+  // For a street: how far in front of the objects' centre line (along -Y) the cameras stand; the ground strip
+  // reaches past them.
+  double street_camera_distance = 0.0;
 };
 const std::vector<std::string>& SceneKinds();
 Scene BuildScene(const SceneSpec& spec);
