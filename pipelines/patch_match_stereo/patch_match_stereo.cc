@@ -11,6 +11,7 @@
 #include <iostream>
 #include <list>
 #include <sstream>
+#include <unordered_map>
 
 #include <opencv2/imgproc.hpp>
 
@@ -436,6 +437,30 @@ std::string RawKey(const View& view, const std::vector<std::string>& source_name
   return HexDigest(Fnv1a64(key.str()));
 }
 
+// The workspace's views (in the sparse model's file order) with their depth ranges and the neighbours of the view
+// selection, which `selection` describes. The model itself, every image's 2D points and every point's track, is
+// read, used and freed here, before the network allocates anything: the process's heap is never trimmed
+// (core/startup.h), so what the model took is what the network reuses, and a chunk's peak memory does not
+// grow by the whole scene's observations on top of the network's working set.
+ViewSet LoadWorkspaceViews(const std::string& ws, const ColmapPatchMatchOptions& colmap_options, std::ostream* log,
+                           colmap::WorkspaceViewSelection* selection) {
+  const colmap::Reconstruction model = colmap::ReadSparseModel((fs::path(ws) / "sparse").string());
+  if (colmap_options.config_path.empty()) {
+    // With the model read above: the view selection does not read (and hold) a second copy.
+    *selection = colmap::SelectWorkspaceViews(model, ws, colmap::ViewSelectionOptions());
+  } else {
+    // COLMAP reads --config_path instead of the workspace's file, as it is: so do we, and never write it.
+    selection->config_path = colmap_options.config_path;
+    MVS2_CHECK(fs::is_regular_file(selection->config_path),
+               selection->config_path << ": the --config_path file does not exist");
+    selection->neighbors = colmap::NeighborsFromPatchMatchConfig(
+        model, colmap::ReadPatchMatchConfig(selection->config_path), colmap::ViewSelectionOptions(),
+        selection->config_path);
+    selection->from_user_config = true;
+  }
+  return colmap::MakeViewSet(model, selection->neighbors, colmap::DepthRangeOptions(), log);
+}
+
 }  // namespace
 
 PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& options) {
@@ -457,22 +482,8 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
   MVS2_CHECK(fs::is_regular_file(weights), weights << ": the network weights file does not exist");
   std::ostream* log = options.verbose ? &std::cout : nullptr;
 
-  const colmap::Reconstruction model = colmap::ReadSparseModel((fs::path(ws) / "sparse").string());
   colmap::WorkspaceViewSelection selection;
-  if (colmap_options.config_path.empty()) {
-    // With the model read above: the view selection does not read (and hold) a second copy.
-    selection = colmap::SelectWorkspaceViews(model, ws, colmap::ViewSelectionOptions());
-  } else {
-    // COLMAP reads --config_path instead of the workspace's file, as it is: so do we, and never write it.
-    selection.config_path = colmap_options.config_path;
-    MVS2_CHECK(fs::is_regular_file(selection.config_path),
-               selection.config_path << ": the --config_path file does not exist");
-    selection.neighbors = colmap::NeighborsFromPatchMatchConfig(
-        model, colmap::ReadPatchMatchConfig(selection.config_path), colmap::ViewSelectionOptions(),
-        selection.config_path);
-    selection.from_user_config = true;
-  }
-  ViewSet all_views = colmap::MakeViewSet(model, selection.neighbors, colmap::DepthRangeOptions(), log);
+  ViewSet all_views = LoadWorkspaceViews(ws, colmap_options, log, &selection);
   if (settings.depth_min > 0.0) {
     for (size_t v = 0; v < all_views.size(); ++v) {
       all_views[v].depth_min = settings.depth_min;
@@ -558,12 +569,16 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
       std::string line;
       int line_number = 0;
       std::vector<bool> listed(views.size(), false);
+      // The sparse model's image names: all_views is in its file order.
+      std::unordered_map<std::string, int> model_image_of;
+      for (size_t i = 0; i < all_views.size(); ++i) model_image_of.emplace(all_views[i].name, static_cast<int>(i));
       while (std::getline(lines, line)) {
         ++line_number;
         line.erase(line.find_last_not_of(" \t\r") + 1);
         line.erase(0, line.find_first_not_of(" \t"));
         if (line.empty() || line[0] == '#') continue;
-        const int model_image = model.FindImageByName(line);
+        const auto found = model_image_of.find(line);
+        const int model_image = found == model_image_of.end() ? -1 : found->second;
         MVS2_CHECK(model_image >= 0, options.image_list << ":" << line_number << ": image '" << line
                                                         << "' is not in the sparse model of " << ws);
         const auto it = std::find(model_index.begin(), model_index.end(), model_image);
