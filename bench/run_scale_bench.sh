@@ -7,7 +7,10 @@
 #
 # Usage: bench/run_scale_bench.sh [--docs docs/BENCHMARKS.md] [--sizes "25 50 100"] [--chunk 10]
 #                                 [--width 160 --height 120] [--scene objects --path ring] [--tiles N]
+#                                 [--images_per_tile K]
 # --tiles N: fusion tiles of the Slurm run (--slurm_num_tiles; default 0, one per 4 chunks).
+# --images_per_tile K: instead, one tile per K images (rounded up) at every size, so that on a street (--path
+# street, where more images make a longer street) a tile covers the same stretch at every size.
 # Environment: MVS2_BUILD_DIR (default build/), MVS2_BENCH_WORK (default $MVS2_BUILD_DIR/scale_bench),
 # MVS2_THREADS (default 2). Needs slurm-wlm and munge (scripts/install_deps.sh).
 set -euo pipefail
@@ -17,7 +20,7 @@ source "$root/bench/lib.sh"
 build="${MVS2_BUILD_DIR:-$root/build}"
 work="${MVS2_BENCH_WORK:-$build/scale_bench}"
 threads="${MVS2_THREADS:-2}"
-docs="" sizes="25 50 100" chunk=10 tiles=0 width=160 height=120 scene=objects path=ring
+docs="" sizes="25 50 100" chunk=10 tiles=0 images_per_tile=0 width=160 height=120 scene=objects path=ring
 while [ $# -gt 0 ]; do
   case "$1" in
     --docs) docs="$2"; shift 2 ;;
@@ -28,6 +31,7 @@ while [ $# -gt 0 ]; do
     --scene) scene="$2"; shift 2 ;;
     --path) path="$2"; shift 2 ;;
     --tiles) tiles="$2"; shift 2 ;;
+    --images_per_tile) images_per_tile="$2"; shift 2 ;;
     *) echo "run_scale_bench: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
@@ -53,10 +57,12 @@ for n in $sizes; do
   "$mvs2" synth --out "$dir/scene" --scene "$scene" --path "$path" --views "$n" --width "$width" --height "$height" \
     --supersample 1 --sparse_points $((n * 150)) --gt_points 3000 --occlusion_neighbors 0 --num_threads "$threads" --quiet
   common=("$dir/scene/images" --sparse "$dir/scene/sparse" --min_num_pixels 2 --threads "$threads")
+  size_tiles="$tiles"
+  [ "$images_per_tile" -gt 0 ] && size_tiles=$(( (n + images_per_tile - 1) / images_per_tile ))
   t0="$(date +%s.%N)"
   "$pipeline" "${common[0]}" "$dir/local" "${common[@]:1}" > "$dir/local.log" 2>&1
   t1="$(date +%s.%N)"
-  "$pipeline" "${common[0]}" "$dir/slurm" "${common[@]:1}" --executor slurm --slurm_chunk_size "$chunk" --slurm_num_tiles "$tiles" \
+  "$pipeline" "${common[0]}" "$dir/slurm" "${common[@]:1}" --executor slurm --slurm_chunk_size "$chunk" --slurm_num_tiles "$size_tiles" \
     --slurm_poll_seconds 1 > "$dir/slurm.log" 2>&1
   t2="$(date +%s.%N)"
   local_s="$(seconds "$t0" "$t1")" slurm_s="$(seconds "$t1" "$t2")"
@@ -75,12 +81,18 @@ for n in $sizes; do
   rows+="$row"$'\n'
 done
 command="bench/run_scale_bench.sh --sizes \"$sizes\" --chunk $chunk --width $width --height $height --scene $scene --path $path --tiles $tiles"
+tiles_text="tiles at the default (one per 4 chunks)"
+[ "$tiles" -gt 0 ] && tiles_text="$tiles tiles (\`--slurm_num_tiles $tiles\`)"
+if [ "$images_per_tile" -gt 0 ]; then
+  command+=" --images_per_tile $images_per_tile"
+  tiles_text="one tile per $images_per_tile images (\`--slurm_num_tiles\` N/$images_per_tile, rounded up)"
+fi
 section="## Scale: local executor against Slurm, chunks and tiles (issue 19)
 
 Rendered scenes (\`mvs2 synth --scene $scene --path $path\`, ${width}x${height}, exact model as \`--sparse\`: SfM not
 timed), the shipped weights, \`--min_num_pixels 2 --threads $threads\`. Slurm: a one-node cluster on the same machine
 (\`bench/lib.sh\` \`start_slurm_cluster\`, the tests' configuration), \`--executor slurm --slurm_chunk_size $chunk\`,
-tiles at the default (one per 4 chunks). Wall times from the command's start to its summary; the overhead is
+$tiles_text. Wall times from the command's start to its summary; the overhead is
 Slurm's wall time minus the local one (job start-up, \`mvs2-pipeline\` and LibTorch loading once per task, the
 workspace re-read by every job, polling every second). Work: the sum of all tasks' times. Peak memory per task
 from \`getrusage\` in the task (\`OUT/.mvs2/slurm/results\`). Views per tile: the views that can see a tile's region,
