@@ -55,15 +55,36 @@ std::vector<DepthRange> ComputeDepthRanges(const Reconstruction& model, const De
   std::vector<DepthRange> ranges(model.images.size());
   std::vector<bool> has_range(model.images.size(), false);
   std::vector<int> observed_counts(model.images.size(), 0);
+  // A model read without 2D points: every image's observed points from the tracks, which in a checked model
+  // are the same observations (so the same depths, and after sorting the same ranges, to the bit).
+  std::vector<std::vector<const Point3D*>> observed;
+  if (!model.has_points2D) {
+    std::unordered_map<uint32_t, size_t> image_index;
+    for (size_t i = 0; i < model.images.size(); ++i) image_index.emplace(model.images[i].image_id, i);
+    observed.resize(model.images.size());
+    for (const Point3D& point : model.points3D) {
+      for (const TrackElement& element : point.track) {
+        const auto it = image_index.find(element.image_id);
+        if (it != image_index.end()) observed[it->second].push_back(&point);
+      }
+    }
+  }
   for (size_t i = 0; i < model.images.size(); ++i) {
     const Image& image = model.images[i];
     std::vector<double> depths;
+    const auto add = [&](const Point3D& point) {
+      const double z = image.pose.apply(point.xyz).z();
+      if (z > 0) depths.push_back(z);
+    };
+    if (!model.has_points2D) {
+      for (const Point3D* point : observed[i]) add(*point);
+      std::vector<const Point3D*>().swap(observed[i]);
+    }
     for (const Point2D& p2 : image.points2D) {
       if (!p2.HasPoint3D()) continue;
       const auto it = points.find(p2.point3D_id);
       if (it == points.end()) continue;  // Check() rejects such models; tolerate unchecked ones
-      const double z = image.pose.apply(it->second->xyz).z();
-      if (z > 0) depths.push_back(z);
+      add(*it->second);
     }
     observed_counts[i] = static_cast<int>(depths.size());
     if (static_cast<int>(depths.size()) >= options.min_num_points) {

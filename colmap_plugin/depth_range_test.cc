@@ -5,6 +5,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "colmap_plugin/sparse_model.h"
 #include "colmap_plugin/testing.h"
 #include "core/error.h"
 #include "tests/test_util.h"
@@ -63,6 +64,49 @@ TEST(DepthRangeTest, OutliersAreCutByPercentiles) {
   const std::vector<DepthRange> ranges = ComputeDepthRanges(model, DepthRangeOptions());
   const double distance = std::hypot(scene.radius, scene.height_above);
   for (const DepthRange& range : ranges) EXPECT_LT(range.depth_max, 1.1 * (distance + scene.point_radius) + 1e-9);
+}
+
+// A model read without 2D points takes its observations from the tracks: the same ranges to the bit, in a
+// scene where some images fall back.
+TEST(DepthRangeTest, TracksGiveTheRangesOfThe2DPoints) {
+  testing::RingSceneOptions scene;
+  scene.num_images = 8;
+  Reconstruction model = testing::MakeRingScene(scene);
+  // One image that observes fewer than min_num_points (fallback 1).
+  std::vector<Point2D>& few = model.images[3].points2D;
+  for (size_t k = 5; k < few.size(); ++k) {
+    for (Point3D& point : model.points3D) {
+      if (point.point3D_id != few[k].point3D_id) continue;
+      std::vector<TrackElement> kept;
+      for (const TrackElement& e : point.track)
+        if (!(e.image_id == model.images[3].image_id && e.point2D_idx == k)) kept.push_back(e);
+      point.track = kept;
+    }
+    few[k].point3D_id = kInvalidPoint3DId;
+  }
+  // Points seen by a single image are dropped by nothing above; keep the model valid.
+  std::vector<Point3D> points;
+  for (const Point3D& point : model.points3D)
+    if (!point.track.empty()) points.push_back(point);
+  model.points3D = points;
+  ASSERT_NO_THROW(model.Check("test"));
+  test::TempDir dir;
+  WriteSparseModel(model, dir.path(), ModelFormat::kBinary);
+  SparseModelReadOptions without;
+  without.points2D = false;
+  const Reconstruction lean = ReadSparseModel(dir.path(), without);
+  std::vector<std::string> full_warnings, lean_warnings;
+  const std::vector<DepthRange> full = ComputeDepthRanges(model, DepthRangeOptions(), nullptr, &full_warnings);
+  const std::vector<DepthRange> from_tracks = ComputeDepthRanges(lean, DepthRangeOptions(), nullptr, &lean_warnings);
+  ASSERT_EQ(from_tracks.size(), full.size());
+  for (size_t i = 0; i < full.size(); ++i) {
+    EXPECT_EQ(from_tracks[i].depth_min, full[i].depth_min) << i;
+    EXPECT_EQ(from_tracks[i].depth_max, full[i].depth_max) << i;
+    EXPECT_EQ(from_tracks[i].num_points, full[i].num_points) << i;
+    EXPECT_EQ(from_tracks[i].source, full[i].source) << i;
+  }
+  EXPECT_EQ(full[3].source, DepthRange::Source::kProjected);
+  EXPECT_EQ(lean_warnings, full_warnings);
 }
 
 TEST(DepthRangeTest, FallbacksWarn) {

@@ -37,6 +37,9 @@ int Reconstruction::FindImageByName(const std::string& name) const {
 }
 
 void Reconstruction::Check(const std::string& source) const {
+  MVS2_CHECK(has_points2D || num_points2D.size() == images.size(),
+             source << ": read without 2D points, but " << num_points2D.size() << " counts for " << images.size()
+                    << " images");
   std::unordered_map<uint32_t, size_t> image_index;
   std::unordered_set<std::string> names;
   for (size_t i = 0; i < images.size(); ++i) {
@@ -66,10 +69,12 @@ void Reconstruction::Check(const std::string& source) const {
       MVS2_CHECK(it != image_index.end(), source << ": point3D " << point.point3D_id << ", track element " << k
                                                  << ": image_id " << element.image_id << " is not in the model");
       const Image& image = images[it->second];
-      MVS2_CHECK(element.point2D_idx < image.points2D.size(),
+      const uint64_t num_image_points = has_points2D ? image.points2D.size() : num_points2D[it->second];
+      MVS2_CHECK(element.point2D_idx < num_image_points,
                  source << ": point3D " << point.point3D_id << ", track element " << k << ": point2D_idx "
                         << element.point2D_idx << " is out of range for image " << image.image_id << " ('"
-                        << image.name << "', " << image.points2D.size() << " 2D points)");
+                        << image.name << "', " << num_image_points << " 2D points)");
+      if (!has_points2D) continue;
       const uint64_t referenced = image.points2D[element.point2D_idx].point3D_id;
       MVS2_CHECK(referenced == point.point3D_id,
                  source << ": point3D " << point.point3D_id << ", track element " << k << ": image "
@@ -162,8 +167,10 @@ std::map<uint32_t, Camera> ReadCamerasBinary(const std::string& path) {
   return cameras;
 }
 
-std::vector<Image> ReadImagesBinary(const std::string& path) {
-  BinaryReader in(path, ReadFile(path));
+// With `num_points2D` set, the 2D points are skipped and their count per image stored there.
+std::vector<Image> ReadImagesBinary(const std::string& path, std::vector<uint64_t>* num_points2D = nullptr) {
+  // Skipping the 2D points, the file is streamed, not held: they are most of its bytes.
+  BinaryReader in = num_points2D != nullptr ? BinaryReader::Streaming(path) : BinaryReader(path, ReadFile(path));
   const uint64_t count = in.ReadCount("header", "number of images", 4 + 7 * 8 + 4 + 1 + 8);
   std::vector<Image> images;
   images.reserve(count);
@@ -184,6 +191,12 @@ std::vector<Image> ReadImagesBinary(const std::string& path) {
     CheckImageName(path + ": " + record, image.name);
     image.pose = MakePose(path + ": " + record, q, t);
     const uint64_t num_points = in.ReadCount(record, "num_points2D", 3 * 8);
+    if (num_points2D != nullptr) {
+      in.Skip(num_points * 3 * 8, record, "2D points");
+      num_points2D->push_back(num_points);
+      images.push_back(std::move(image));
+      continue;
+    }
     image.points2D.resize(num_points);
     for (uint64_t k = 0; k < num_points; ++k) {
       Point2D& point = image.points2D[k];
@@ -575,19 +588,27 @@ std::string ResolveSparseModelPath(const std::string& path) {
                   << "all .txt; found:" << (present.str().empty() ? " nothing" : present.str()) << ")");
 }
 
-Reconstruction ReadSparseModel(const std::string& path) {
+Reconstruction ReadSparseModel(const std::string& path, const SparseModelReadOptions& options) {
   RecoverFileSet(ModelJournalPath(path));  // an interrupted WriteSparseModel is finished first
   const std::string dir = ResolveSparseModelPath(path);
   RecoverFileSet(ModelJournalPath(dir));
   const fs::path base(dir);
   Reconstruction model;
+  model.has_points2D = options.points2D;
   if (HasAllFiles(dir, ".bin")) {
     model.cameras = ReadCamerasBinary((base / "cameras.bin").string());
-    model.images = ReadImagesBinary((base / "images.bin").string());
+    model.images = ReadImagesBinary((base / "images.bin").string(), options.points2D ? nullptr : &model.num_points2D);
     model.points3D = ReadPoints3DBinary((base / "points3D.bin").string());
   } else {
     model.cameras = ReadCamerasText((base / "cameras.txt").string());
     model.images = ReadImagesText((base / "images.txt").string());
+    if (!options.points2D) {
+      // Parsed (and so checked) line by line, then dropped: text models are small.
+      for (Image& image : model.images) {
+        model.num_points2D.push_back(image.points2D.size());
+        std::vector<Point2D>().swap(image.points2D);
+      }
+    }
     model.points3D = ReadPoints3DText((base / "points3D.txt").string());
   }
   model.Check(dir);
@@ -595,6 +616,7 @@ Reconstruction ReadSparseModel(const std::string& path) {
 }
 
 void WriteSparseModel(const Reconstruction& model, const std::string& path, ModelFormat format) {
+  MVS2_CHECK(model.has_points2D, "model to write to " << path << " was read without its 2D points: it cannot be written");
   model.Check("model to write to " + path);
   CreateDirectories(path);
   const fs::path base(path);

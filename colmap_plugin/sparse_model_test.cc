@@ -57,6 +57,48 @@ TEST(SparseModelTest, BinaryRoundTripEveryCameraModel) {
   for (const auto& [id, camera] : model.cameras) EXPECT_EQ(camera, back.cameras.at(id));
 }
 
+// Without 2D points: the same cameras, images and points, every image's 2D points counted but not kept, in
+// either format; the track indices are still checked against the counts, and such a model is never written.
+TEST(SparseModelTest, ReadWithoutPoints2DKeepsEverythingElse) {
+  const Reconstruction model = testing::MakeRandomModel(15, 60);
+  SparseModelReadOptions without;
+  without.points2D = false;
+  for (const ModelFormat format : {ModelFormat::kBinary, ModelFormat::kText}) {
+    SCOPED_TRACE(format == ModelFormat::kBinary ? "binary" : "text");
+    test::TempDir dir;
+    WriteSparseModel(model, dir.path(), format);
+    const Reconstruction full = ReadSparseModel(dir.path());
+    const Reconstruction lean = ReadSparseModel(dir.path(), without);
+    EXPECT_TRUE(full.has_points2D);
+    ASSERT_FALSE(lean.has_points2D);
+    EXPECT_EQ(lean.cameras, full.cameras);
+    ASSERT_EQ(lean.images.size(), full.images.size());
+    ASSERT_EQ(lean.num_points2D.size(), full.images.size());
+    for (size_t i = 0; i < full.images.size(); ++i) {
+      EXPECT_EQ(lean.images[i].image_id, full.images[i].image_id);
+      EXPECT_EQ(lean.images[i].name, full.images[i].name);
+      EXPECT_EQ(lean.images[i].pose.q, full.images[i].pose.q);
+      EXPECT_EQ(lean.images[i].pose.t, full.images[i].pose.t);
+      EXPECT_TRUE(lean.images[i].points2D.empty());
+      EXPECT_EQ(lean.num_points2D[i], full.images[i].points2D.size());
+    }
+    ASSERT_EQ(lean.points3D.size(), full.points3D.size());
+    for (size_t k = 0; k < full.points3D.size(); ++k) {
+      EXPECT_EQ(lean.points3D[k].xyz, full.points3D[k].xyz);
+      ASSERT_EQ(lean.points3D[k].track.size(), full.points3D[k].track.size());
+      for (size_t t = 0; t < full.points3D[k].track.size(); ++t) {
+        EXPECT_EQ(lean.points3D[k].track[t].image_id, full.points3D[k].track[t].image_id);
+        EXPECT_EQ(lean.points3D[k].track[t].point2D_idx, full.points3D[k].track[t].point2D_idx);
+      }
+    }
+    Reconstruction bad = lean;
+    bad.points3D[0].track[0].point2D_idx = static_cast<uint32_t>(bad.num_points2D[bad.FindImage(bad.points3D[0].track[0].image_id)]);
+    EXPECT_THAT([&] { bad.Check("x"); }, ::testing::ThrowsMessage<Error>(HasSubstr("is out of range for image")));
+    EXPECT_THAT([&] { WriteSparseModel(lean, dir / "copy", format); },
+                ::testing::ThrowsMessage<Error>(HasSubstr("read without its 2D points")));
+  }
+}
+
 TEST(SparseModelTest, TextRoundTripEveryCameraModel) {
   const Reconstruction model = testing::MakeRandomModel(15, 60);
   test::TempDir dir;
@@ -189,6 +231,12 @@ TEST_F(BadSparseModelTest, BinaryTruncatedFiles) {
     for (size_t cut : {size_t(3), bytes.size() / 2, bytes.size() - 1}) {
       WriteBytes(Bin(name), bytes.substr(0, cut));
       EXPECT_THAT(ReadError(dir_.path()), AllOf(HasSubstr(std::string(name) + ".bin"), HasSubstr("truncated")))
+          << "cut at " << cut;
+      // Skipping the 2D points still finds the file short.
+      SparseModelReadOptions without;
+      without.points2D = false;
+      EXPECT_THAT([&] { ReadSparseModel(dir_.path(), without); },
+                  ::testing::ThrowsMessage<Error>(AllOf(HasSubstr(std::string(name) + ".bin"), HasSubstr("truncated"))))
           << "cut at " << cut;
     }
     WriteBytes(Bin(name), bytes);

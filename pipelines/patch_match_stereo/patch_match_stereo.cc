@@ -438,13 +438,15 @@ std::string RawKey(const View& view, const std::vector<std::string>& source_name
 }
 
 // The workspace's views (in the sparse model's file order) with their depth ranges and the neighbours of the view
-// selection, which `selection` describes. The model itself, every image's 2D points and every point's track, is
-// read, used and freed here, before the network allocates anything: the process's heap is never trimmed
-// (core/startup.h), so what the model took is what the network reuses, and a chunk's peak memory does not
-// grow by the whole scene's observations on top of the network's working set.
+// selection, which `selection` describes. The model is read without its images' 2D points (most of its bytes:
+// the view selection and the depth ranges need the tracks only), used and freed here, before the network
+// allocates anything: the process's heap is never trimmed (core/startup.h), so what the model took is what the
+// network reuses, and a chunk's peak memory does not grow with the whole scene's observations.
 ViewSet LoadWorkspaceViews(const std::string& ws, const ColmapPatchMatchOptions& colmap_options, std::ostream* log,
                            colmap::WorkspaceViewSelection* selection) {
-  const colmap::Reconstruction model = colmap::ReadSparseModel((fs::path(ws) / "sparse").string());
+  colmap::SparseModelReadOptions read;
+  read.points2D = false;
+  const colmap::Reconstruction model = colmap::ReadSparseModel((fs::path(ws) / "sparse").string(), read);
   if (colmap_options.config_path.empty()) {
     // With the model read above: the view selection does not read (and hold) a second copy.
     *selection = colmap::SelectWorkspaceViews(model, ws, colmap::ViewSelectionOptions());
