@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <ostream>
 #include <sstream>
 #include <unordered_map>
@@ -57,15 +59,18 @@ std::vector<DepthRange> ComputeDepthRanges(const Reconstruction& model, const De
   std::vector<int> observed_counts(model.images.size(), 0);
   // A model read without 2D points: every image's observed points from the tracks, which in a checked model
   // are the same observations (so the same depths, and after sorting the same ranges, to the bit).
-  std::vector<std::vector<const Point3D*>> observed;
+  // Indices into points3D (4 bytes an observation: a ring's tracks hold many).
+  std::vector<std::vector<uint32_t>> observed;
   if (!model.has_points2D) {
+    MVS2_CHECK(model.points3D.size() <= std::numeric_limits<uint32_t>::max(),
+               "ComputeDepthRanges: " << model.points3D.size() << " points is more than it can index");
     std::unordered_map<uint32_t, size_t> image_index;
     for (size_t i = 0; i < model.images.size(); ++i) image_index.emplace(model.images[i].image_id, i);
     observed.resize(model.images.size());
-    for (const Point3D& point : model.points3D) {
-      for (const TrackElement& element : point.track) {
+    for (size_t k = 0; k < model.points3D.size(); ++k) {
+      for (const TrackElement& element : model.points3D[k].track) {
         const auto it = image_index.find(element.image_id);
-        if (it != image_index.end()) observed[it->second].push_back(&point);
+        if (it != image_index.end()) observed[it->second].push_back(static_cast<uint32_t>(k));
       }
     }
   }
@@ -77,8 +82,8 @@ std::vector<DepthRange> ComputeDepthRanges(const Reconstruction& model, const De
       if (z > 0) depths.push_back(z);
     };
     if (!model.has_points2D) {
-      for (const Point3D* point : observed[i]) add(*point);
-      std::vector<const Point3D*>().swap(observed[i]);
+      for (const uint32_t k : observed[i]) add(model.points3D[k]);
+      std::vector<uint32_t>().swap(observed[i]);
     }
     for (const Point2D& p2 : image.points2D) {
       if (!p2.HasPoint3D()) continue;

@@ -211,8 +211,9 @@ std::vector<Image> ReadImagesBinary(const std::string& path, std::vector<uint64_
   return images;
 }
 
-std::vector<Point3D> ReadPoints3DBinary(const std::string& path) {
-  BinaryReader in(path, ReadFile(path));
+// `stream`: read through a window instead of holding the whole file next to the points it becomes.
+std::vector<Point3D> ReadPoints3DBinary(const std::string& path, bool stream = false) {
+  BinaryReader in = stream ? BinaryReader::Streaming(path) : BinaryReader(path, ReadFile(path));
   const uint64_t count = in.ReadCount("header", "number of points", 8 + 3 * 8 + 3 + 8 + 8);
   std::vector<Point3D> points;
   points.reserve(count);
@@ -598,7 +599,7 @@ Reconstruction ReadSparseModel(const std::string& path, const SparseModelReadOpt
   if (HasAllFiles(dir, ".bin")) {
     model.cameras = ReadCamerasBinary((base / "cameras.bin").string());
     model.images = ReadImagesBinary((base / "images.bin").string(), options.points2D ? nullptr : &model.num_points2D);
-    model.points3D = ReadPoints3DBinary((base / "points3D.bin").string());
+    model.points3D = ReadPoints3DBinary((base / "points3D.bin").string(), !options.points2D);
   } else {
     model.cameras = ReadCamerasText((base / "cameras.txt").string());
     model.images = ReadImagesText((base / "images.txt").string());

@@ -251,9 +251,16 @@ TEST_F(BadSparseModelTest, BinaryCountDoesNotMatchData) {
   WriteBytes(Bin("images"), bytes);
   EXPECT_THAT(ReadError(dir_.path()),
               AllOf(HasSubstr("images.bin"), HasSubstr("count does not match the data"), HasSubstr("1 images")));
+  // The streamed read (without 2D points) says the same.
+  SparseModelReadOptions without;
+  without.points2D = false;
+  EXPECT_THAT([&] { ReadSparseModel(dir_.path(), without); },
+              ::testing::ThrowsMessage<Error>(AllOf(HasSubstr("images.bin"), HasSubstr("count does not match the data"))));
   Patch<uint64_t>(&bytes, 0, 1000000);
   WriteBytes(Bin("images"), bytes);
   EXPECT_THAT(ReadError(dir_.path()), AllOf(HasSubstr("images.bin"), HasSubstr("1000000")));
+  EXPECT_THAT([&] { ReadSparseModel(dir_.path(), without); },
+              ::testing::ThrowsMessage<Error>(AllOf(HasSubstr("images.bin"), HasSubstr("1000000"))));
   WriteSparseModel(model_, dir_.path(), ModelFormat::kBinary);
   bytes = ReadFile(Bin("points3D"));
   // points3D.bin: id 8, xyz 16, rgb 40, error 43, track_length 51.
