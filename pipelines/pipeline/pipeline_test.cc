@@ -470,7 +470,7 @@ TEST_F(PipelineTest, TheMatcherIsSaidAndRecordedAndAnotherOneRerunsSfm) {
   ASSERT_EQ(CountFiles(out + "/.mvs2/vocab_tree", ".bin"), 1);
   const fs::path tree_file = fs::directory_iterator(out + "/.mvs2/vocab_tree")->path();
   const fs::file_time_type built_at = fs::last_write_time(tree_file);
-  EXPECT_NE(ReadFile(out + "/.mvs2/sfm.done").find("option.matcher=auto: spatial or vocab_tree"), std::string::npos);
+  EXPECT_NE(ReadFile(out + "/.mvs2/sfm.done").find("option.matcher=auto: spatial, sequential or vocab_tree"), std::string::npos);
 
   // A threshold on the same side changes nothing; exhaustive runs SfM again.
   const test::CommandResult same = Pipeline(images, out, "--stop_after sfm --exhaustive_max_images 9");

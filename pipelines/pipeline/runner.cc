@@ -275,11 +275,12 @@ std::vector<Pipeline::Stage> Pipeline::BuildStages(const std::string& fingerprin
   };
   // The matcher as it will run: "auto" is exhaustive up to --exhaustive_max_images photos, recorded as plain
   // "auto" as the records of earlier versions have it (their OUTs do not rerun SfM); above it the photos
-  // themselves (their GPS) decide, so only the side of the threshold is recorded. A given tree is recorded by
-  // its content.
+  // themselves (their GPS, their names and a probe of their matches) decide, so only the side of the threshold is
+  // recorded. The record names sequential since auto can pick it: the OUTs of versions that could not pick it rerun
+  // SfM. A given tree is recorded by its content.
   std::string matcher = options_.matcher, vocab_tree;
   if (matcher == "auto" && static_cast<int>(images_.size()) > options_.exhaustive_max_images) {
-    matcher = "auto: spatial or vocab_tree";
+    matcher = "auto: spatial, sequential or vocab_tree";
   }
   if (!options_.vocab_tree_path.empty() && (matcher == "vocab_tree" || matcher.rfind("auto:", 0) == 0)) {
     vocab_tree = fs::absolute(options_.vocab_tree_path).string() + " " +
