@@ -80,6 +80,13 @@ class SlurmTest : public ::testing::Test {
     ASSERT_NE(at, std::string::npos) << line;
     const std::string job = line.substr(at + 5, line.find(' ', at + 5) - at - 5);
     ASSERT_FALSE(job.empty()) << line;
+    // The attempt's command is stopped first, so that it cannot finish (and its script write "ok") between the
+    // status read above and the cancel: the cancel always ends a running task. Slurm's kill reaches a stopped
+    // process too (SIGKILL, after SIGCONT and SIGTERM).
+    const std::string running = "running attempt=" + std::to_string(attempt) + " pid=";
+    const pid_t pid = static_cast<pid_t>(std::atol(line.c_str() + running.size()));
+    ASSERT_GT(pid, 0) << line;
+    ASSERT_EQ(::kill(pid, SIGSTOP), 0) << "pid " << pid << " of " << line << " ended before it could be cancelled";
     // scancel says "Invalid job id" on stderr but exits 0 for some ids: its output must be empty too.
     const test::CommandResult cancelled = test::RunCommand("scancel " + job + " 2>&1");
     ASSERT_EQ(cancelled.exit_code, 0) << cancelled.output;
