@@ -455,7 +455,9 @@ TEST_F(PipelineTest, ImagesSfmCannotRegisterAreNamed) {
 // does not, and the vocabulary tree built from the photos stays in OUT/.mvs2 for the next SfM of them.
 TEST_F(PipelineTest, TheMatcherIsSaidAndRecordedAndAnotherOneRerunsSfm) {
   test::TempDir tmp;
-  WriteRingScene(tmp / "scene", 240, 180, 1);
+  // 320 x 240: at 240 x 180 only about 30 of the 66 pairs verify, and colmap's mapper then failed to start a
+  // model in about a third of the runs, whichever matcher ran.
+  WriteRingScene(tmp / "scene", 320, 240, 1);
   const std::string images = tmp / "scene/images", out = tmp / "out";
   const test::CommandResult tree = Pipeline(images, out, "--stop_after sfm --exhaustive_max_images 8");
   ASSERT_EQ(tree.exit_code, 0) << tree.output;
