@@ -183,19 +183,27 @@ void Pipeline::RunFusionInTiles(const MemoryPlan& plan, StageRecord* record) {
           << result.num_images - result.stats.num_views_outside_tile << " of " << result.num_images
           << " views see it" << std::endl;
   }
+  const MergeFusionSummary merged = MergeFusionTiles(fusion, plan.num_tiles);
+  RemoveAll(tiles_dir);
+  RecordFusion(merged.num_points, "from " + std::to_string(merged.num_tiles) + " tiles", record);
+}
+
+MergeFusionSummary Pipeline::MergeFusionTiles(const StereoFusionOptions& fusion, int num_tiles) {
   MergeFusionOptions merge;
   merge.workspace_path = out_;
   merge.output_path = fusion.output_path;
-  merge.num_tiles = plan.num_tiles;
+  merge.num_tiles = num_tiles;
   merge.filters = fusion.filters;
-  const MergeFusionSummary merged = RunMergeFusion(merge);
-  RemoveAll(tiles_dir);
-  if (merged.num_points == 0) Note("the fusion kept no points: the depth maps do not agree across views");
-  record->results["points"] = std::to_string(merged.num_points);
-  record->results["detail"] = std::to_string(merged.num_points) + " points from " + std::to_string(merged.num_tiles) +
-                              " tiles" + (settings_.bbox.isEmpty() ? "" : " inside the box") +
+  return RunMergeFusion(merge);
+}
+
+void Pipeline::RecordFusion(size_t num_points, const std::string& source, StageRecord* record) {
+  if (num_points == 0) Note("the fusion kept no points: the depth maps do not agree across views");
+  record->results["points"] = std::to_string(num_points);
+  record->results["detail"] = std::to_string(num_points) + " points " + source +
+                              (settings_.bbox.isEmpty() ? "" : " inside the box") +
                               (options_.mask_path.empty() ? "" : ", masked");
-  summary_.num_points = merged.num_points;
+  summary_.num_points = num_points;
 }
 
 void Pipeline::RunFusionStage(StageRecord* record) {
@@ -212,28 +220,12 @@ void Pipeline::RunFusionStage(StageRecord* record) {
   StereoFusionOptions fusion = FusionSettings();
   if (merge_tiles_) {
     // The Slurm jobs fused the tiles (stereo_fusion --tile I/N): merged here into the one-process cloud.
-    MergeFusionOptions merge;
-    merge.workspace_path = out_;
-    merge.output_path = fusion.output_path;
-    merge.num_tiles = options_.slurm_num_tiles;
-    merge.filters = fusion.filters;
-    const MergeFusionSummary merged = RunMergeFusion(merge);
-    if (merged.num_points == 0) Note("the fusion kept no points: the depth maps do not agree across views");
-    record->results["points"] = std::to_string(merged.num_points);
-    record->results["detail"] = std::to_string(merged.num_points) + " points merged from " +
-                                std::to_string(merged.num_tiles) + " tiles" +
-                                (settings_.bbox.isEmpty() ? "" : " inside the box") +
-                                (options_.mask_path.empty() ? "" : ", masked");
-    summary_.num_points = merged.num_points;
+    const MergeFusionSummary merged = MergeFusionTiles(fusion, options_.slurm_num_tiles);
+    RecordFusion(merged.num_points, "merged from " + std::to_string(merged.num_tiles) + " tiles", record);
     return;
   }
   const StereoFusionSummary result = RunStereoFusion(fusion);
-  if (result.num_points == 0) Note("the fusion kept no points: the depth maps do not agree across views");
-  record->results["points"] = std::to_string(result.num_points);
-  record->results["detail"] = std::to_string(result.num_points) + " points from " + std::to_string(result.num_images) +
-                              " depth maps" + (settings_.bbox.isEmpty() ? "" : " inside the box") +
-                              (options_.mask_path.empty() ? "" : ", masked");
-  summary_.num_points = result.num_points;
+  RecordFusion(result.num_points, "from " + std::to_string(result.num_images) + " depth maps", record);
 }
 
 void Pipeline::RunMeshStage(StageRecord* record) {

@@ -93,6 +93,10 @@ class Pipeline {
   // The depth stage as chunks of references (both passes), the fusion stage as tiles then their merge.
   void RunDepthInChunks(const MemoryPlan& plan, StageRecord* record);
   void RunFusionInTiles(const MemoryPlan& plan, StageRecord* record);
+  // merge_fusion of the tiles fusion_tiles/tile-I-of-N.ply into the fusion's output, its filters over the whole.
+  MergeFusionSummary MergeFusionTiles(const StereoFusionOptions& fusion, int num_tiles);
+  // The fusion stage's results: "N points SOURCE[ inside the box][, masked]", and a note when there are none.
+  void RecordFusion(size_t num_points, const std::string& source, StageRecord* record);
   void RunDepthStage(StageRecord* record);
   void RunFusionStage(StageRecord* record);
   void RunMeshStage(StageRecord* record);
