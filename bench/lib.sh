@@ -18,6 +18,12 @@ middlebury_scene() {  # NAME DATA
   esac
 }
 
+# A duration as the pipeline writes it ("53.2 s", "1 min 34 s", "1 h 02 min") -> seconds.
+seconds_of() {  # DURATION
+  awk '{ s = 0; for (i = 1; i < NF; i++) { if ($(i+1) == "h") s += 3600 * $i; else if ($(i+1) == "min") s += 60 * $i;
+         else if ($(i+1) == "s") s += $i } printf "%.2f", s }' <<< "$1"
+}
+
 # The time of a stage in an mvs2-pipeline summary ("53.2 s", "1 min 34 s").
 stage_time() {  # LOG STAGE
   awk -v s="$2" '$1 == s && ($2 == "ran" || $2 == "skipped") {

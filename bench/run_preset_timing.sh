@@ -36,10 +36,6 @@ trap 'rm -rf "$work"' EXIT
 "$tools" middlebury_model "$scene_dir/$scene_par" 640 480 "$work/cameras" > /dev/null
 views="$(find "$scene_dir" -maxdepth 1 -name '*.png' | wc -l)"
 configs="fast default high default_norefine"
-seconds_of_stage() {  # LOG STAGE -> the stage's seconds in the pipeline's summary
-  stage_time "$1" "$2" | awk '{ s = 0; for (i = 1; i < NF; i++) { if ($(i+1) == "h") s += 3600 * $i;
-    else if ($(i+1) == "min") s += 60 * $i; else if ($(i+1) == "s") s += $i } printf "%.2f", s }'
-}
 declare -A depth fusion refine
 loads=()
 for rep in $(seq 1 "$repeats"); do
@@ -51,8 +47,8 @@ for rep in $(seq 1 "$repeats"); do
     # shellcheck disable=SC2086
     "$pipeline" "$scene_dir" "$work/$config-$rep" --sparse "$work/cameras" --threads "$threads" $flags > "$log" 2>&1 ||
       { cat "$log"; echo "run_preset_timing: the pipeline failed ($config)" >&2; exit 1; }
-    depth[$config]+=" $(seconds_of_stage "$log" depth)"
-    fusion[$config]+=" $(seconds_of_stage "$log" fusion)"
+    depth[$config]+=" $(seconds_of "$(stage_time "$log" depth)")"
+    fusion[$config]+=" $(seconds_of "$(stage_time "$log" fusion)")"
     refine[$config]+=" $(grep -o 'refinement moved.* in [0-9.]* s' "$log" | sed -E 's/.* in ([0-9.]+) s/\1/' || echo 0)"
     rm -rf "$work/$config-$rep"
     echo "run_preset_timing: run $rep, $config: depth ${depth[$config]##* } s, fusion ${fusion[$config]##* } s"

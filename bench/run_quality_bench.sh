@@ -65,10 +65,6 @@ config_flags() {  # CONFIG -> mvs2-pipeline flags
     *) echo "run_quality_bench: unknown config '$1'" >&2; exit 2 ;;
   esac
 }
-seconds_of() {  # a stage_time ("53.2 s", "1 min 34 s") -> seconds
-  awk '{ s = 0; for (i = 1; i < NF; i++) { if ($(i+1) == "h") s += 3600 * $i; else if ($(i+1) == "min") s += 60 * $i;
-         else if ($(i+1) == "s") s += $i } printf "%.1f", s }' <<< "$1"
-}
 run_pipeline() {  # IMAGES SPARSE OUT LOG CONFIG
   # shellcheck disable=SC2046
   "$pipeline" "$1" "$3" --sparse "$2" --threads "$threads" $(config_flags "$5") > "$4" 2>&1 ||
