@@ -35,9 +35,13 @@ class MatchingTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = std::make_unique<test::TempDir>();
+    WriteScene("hemisphere", kViews, *dir_ / "scene");
+  }
+  // A rendered scene of `views` views of 320x240 on camera path `path`, for SIFT matching only.
+  static void WriteScene(const std::string& path, int views, const std::string& dir) {
     synth::SynthOptions options;
-    options.path = "hemisphere";
-    options.num_views = kViews;
+    options.path = path;
+    options.num_views = views;
     options.width = 320;
     options.height = 240;
     options.supersample = 1;
@@ -45,7 +49,7 @@ class MatchingTest : public ::testing::Test {
     options.occlusion_neighbors = 0;
     options.num_threads = 2;
     options.verbose = false;
-    synth::WriteSynthScene(synth::RenderScene(options), *dir_ / "scene");
+    synth::WriteSynthScene(synth::RenderScene(options), dir);
   }
   static void TearDownTestSuite() { dir_.reset(); }
 
@@ -138,17 +142,7 @@ TEST_F(MatchingTest, VocabTreeAndSpatialRegisterWhatExhaustiveRegistersWithFewer
 // the same photos under shuffled numbers are not a sequence, and get the tree.
 TEST_F(MatchingTest, AutoPicksSequentialForFramesInOrderAndNotForShuffledNames) {
   constexpr int kFrames = 28;
-  synth::SynthOptions scene;
-  scene.path = "ring";
-  scene.num_views = kFrames;
-  scene.width = 320;
-  scene.height = 240;
-  scene.supersample = 1;
-  scene.num_gt_points = 1000;
-  scene.occlusion_neighbors = 0;
-  scene.num_threads = 2;
-  scene.verbose = false;
-  synth::WriteSynthScene(synth::RenderScene(scene), *dir_ / "ring");
+  WriteScene("ring", kFrames, *dir_ / "ring");
   const std::string images = *dir_ / "ring/images";
   colmap::SfmOptions options = Options("auto");
   options.sequential_overlap = 5;
