@@ -17,6 +17,9 @@
 namespace mvs2 {
 namespace network {
 
+// An eval-mode BatchNorm as y = scale * x + shift per channel: (C,) each, from its running statistics.
+void FoldBatchNorm(const torch::nn::BatchNorm3dImpl& bn, torch::Tensor* scale, torch::Tensor* shift);
+
 // conv (no bias) + BatchNorm + ReLU, 2D and 3D.
 class ConvBnRelu2dImpl : public torch::nn::Module {
  public:
@@ -33,6 +36,10 @@ class ConvBnRelu3dImpl : public torch::nn::Module {
  public:
   ConvBnRelu3dImpl(int64_t in, int64_t out, int64_t stride = 1);
   torch::Tensor forward(const torch::Tensor& x);  // (B, in, D, H, W) -> (B, out, ceil(D / s), ...)
+  // Inference only (eval mode, no autograd): forward() to rounding, BatchNorm folded into the conv's weights
+  // and bias and the ReLU in place, so only the input and the output are alive (forward() also keeps the conv's
+  // and BN's outputs until the ReLU's is made).
+  torch::Tensor ForwardFolded(const torch::Tensor& x);
 
  private:
   torch::nn::Conv3d conv_{nullptr};
@@ -45,6 +52,11 @@ class DeconvBnRelu3dImpl : public torch::nn::Module {
  public:
   DeconvBnRelu3dImpl(int64_t in, int64_t out);
   torch::Tensor forward(const torch::Tensor& x);  // (B, in, D, H, W) -> (B, out, 2D, 2H, 2W)
+  // Inference only: skip + forward(x) cropped to skip's size, added into skip in place (and returned), with
+  // BatchNorm folded as in ConvBnRelu3d::ForwardFolded and the transposed conv computed as an ordinary one
+  // (oneDNN's) and an interleave: to rounding, in a fraction of forward()'s time and memory, and without the
+  // upsampled level in memory when skip is exactly twice x's size.
+  torch::Tensor ForwardFoldedInto(const torch::Tensor& x, torch::Tensor skip);
 
  private:
   torch::nn::ConvTranspose3d conv_{nullptr};
@@ -90,6 +102,9 @@ class CostInputConvImpl : public torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& volume, const torch::Tensor& ref);
   // The same conv on an explicit (B, 2F + 1, D, h, w) concatenation [variance, repeated ref, seen] (tests).
   torch::Tensor ForwardConcatenated(const torch::Tensor& concatenated);
+  // Inference only, as ConvBnRelu3d::ForwardFolded; takes the volume and releases it once the conv has read
+  // it, so that its memory is free for the next layers.
+  torch::Tensor ForwardFolded(torch::Tensor volume, const torch::Tensor& ref);
 
  private:
   torch::Tensor PreActivation(const torch::Tensor& volume, const torch::Tensor& ref);
@@ -110,6 +125,10 @@ class CostRegularizerImpl : public torch::nn::Module {
   CostRegularizerImpl(int64_t feature_channels, int64_t base_channels, bool reference_features = true);
   // volume: (B, F + 1, D, h, w) from BuildCostVolume; ref: (B, F, h, w). Returns logits (B, D, h, w).
   torch::Tensor forward(const torch::Tensor& volume, const torch::Tensor& ref);
+  // Inference only (eval mode, no autograd): forward()'s logits to rounding at about half its peak memory.
+  // BatchNorm is folded into every conv, ReLUs and skip additions are in place, every level is released as
+  // soon as nothing reads it, and the volume (taken by value: move it in) once the first layer has read it.
+  torch::Tensor ForwardInference(torch::Tensor volume, const torch::Tensor& ref);
 
  private:
   CostInputConv conv0_{nullptr};

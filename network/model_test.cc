@@ -1,5 +1,9 @@
 #include "network/model.h"
 
+#include <array>
+#include <string>
+#include <vector>
+
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
@@ -120,6 +124,45 @@ TEST(ModelTest, RegulariserAcceptsAnySize) {
   CostRegularizer net(2, 2);
   const torch::Tensor logits = net->forward(torch::randn({1, 3, 7, 5, 9}), torch::randn({1, 2, 5, 9}));
   EXPECT_EQ(logits.sizes(), torch::IntArrayRef({1, 7, 5, 9}));
+}
+
+TEST(ModelTest, LeanInferenceEqualsTheRegularisersForward) {
+  // ForwardInference folds BatchNorm into the convs and works in place: the same logits to rounding, for
+  // trained-looking BN statistics (not the identity of a fresh module), odd sizes (cropped skips) and both
+  // input layers; it refuses to run where autograd or training mode would need forward()'s graph.
+  torch::manual_seed(21);
+  for (const bool reference_features : {true, false}) {
+    CostRegularizer net(3, 4, reference_features);
+    {
+      torch::NoGradGuard no_grad;
+      for (auto& buffer : net->named_buffers()) {
+        if (buffer.key().find("running_mean") != std::string::npos) buffer.value().normal_(0.0, 0.5);
+        if (buffer.key().find("running_var") != std::string::npos) buffer.value().uniform_(0.3, 2.0);
+      }
+      for (auto& parameter : net->named_parameters()) {
+        if (parameter.key().find("bn.weight") != std::string::npos) parameter.value().uniform_(0.5, 1.5);
+        if (parameter.key().find("bn.bias") != std::string::npos) parameter.value().normal_(0.0, 0.3);
+      }
+    }
+    net->eval();
+    torch::NoGradGuard no_grad;
+    for (const auto& size : std::vector<std::array<int64_t, 3>>{{7, 5, 9}, {8, 8, 8}, {13, 6, 11}}) {
+      const torch::Tensor volume = torch::randn({1, 4, size[0], size[1], size[2]});
+      const torch::Tensor ref = torch::randn({1, 3, size[1], size[2]});
+      const torch::Tensor expected = net->forward(volume, ref);
+      const torch::Tensor lean = net->ForwardInference(volume.clone(), ref);
+      ASSERT_EQ(lean.sizes(), expected.sizes());
+      EXPECT_TRUE(torch::allclose(lean, expected, 1e-4, 1e-4))
+          << "reference features " << reference_features << ", D x h x w = " << size[0] << "x" << size[1] << "x"
+          << size[2] << ": max difference " << (lean - expected).abs().max().item<float>();
+    }
+  }
+  CostRegularizer net(2, 2);
+  net->eval();
+  EXPECT_THROW(net->ForwardInference(torch::randn({1, 3, 4, 4, 4}), torch::randn({1, 2, 4, 4})), Error);
+  torch::NoGradGuard no_grad;
+  net->train();
+  EXPECT_THROW(net->ForwardInference(torch::randn({1, 3, 4, 4, 4}), torch::randn({1, 2, 4, 4})), Error);
 }
 
 TEST(ModelTest, OddSizesArePaddedAndOutputsHaveTheInputResolution) {

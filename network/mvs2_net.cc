@@ -171,7 +171,10 @@ ReferenceOutput MVS2NetImpl::ForwardReference(const ReferenceInput& input, int64
   torch::Tensor s0, confidence;
   {
     StageClock clock(Field(timings, &StageTimings::regularization_s));
-    const torch::Tensor logits = regularizer_->forward(cost, input.ref.matching);
+    // Inference takes the lean path (less memory and time); training keeps autograd's graph.
+    const torch::Tensor logits = !is_training() && !torch::GradMode::is_enabled()
+                                     ? regularizer_->ForwardInference(std::move(cost), input.ref.matching)
+                                     : regularizer_->forward(cost, input.ref.matching);
     cost = torch::Tensor();
     const torch::Tensor prob = torch::softmax(logits, 1);  // (1, D, h, w)
     s0 = SoftArgmin(prob);

@@ -2,6 +2,7 @@
 
 #include <torch/nn/functional/conv.h>
 
+#include "core/error.h"
 #include "network/model.h"
 
 namespace mvs2 {
@@ -54,6 +55,28 @@ torch::Tensor CostInputConvImpl::forward(const torch::Tensor& volume, const torc
   return torch::relu(bn_->forward(PreActivation(volume, ref)));
 }
 
+torch::Tensor CostInputConvImpl::ForwardFolded(torch::Tensor volume, const torch::Tensor& ref) {
+  namespace F = torch::nn::functional;
+  torch::Tensor scale, shift;
+  FoldBatchNorm(*bn_, &scale, &shift);
+  const torch::Tensor s = scale.view({-1, 1, 1, 1, 1});
+  torch::Tensor out = F::conv3d(volume, volume_conv_->weight * s, F::Conv3dFuncOptions().bias(shift).padding(1));
+  volume = torch::Tensor();
+  if (reference_features_) {
+    // As PreActivation, with the reference's weights scaled as well.
+    const torch::Tensor ref_weight = ref_weight_ * s;
+    std::vector<torch::Tensor> per_depth;
+    for (int64_t k = 0; k < 3; ++k) {
+      per_depth.push_back(F::conv2d(ref, ref_weight.select(2, k), F::Conv2dFuncOptions().padding(1)));
+    }
+    const int64_t D = out.size(2);
+    out.add_((per_depth[0] + per_depth[1] + per_depth[2]).unsqueeze(2));
+    out.select(2, 0).sub_(per_depth[0]);
+    out.select(2, D - 1).sub_(per_depth[2]);
+  }
+  return out.relu_();
+}
+
 torch::Tensor CostInputConvImpl::ForwardConcatenated(const torch::Tensor& concatenated) {
   namespace F = torch::nn::functional;
   const int64_t f = feature_channels_;
@@ -91,6 +114,20 @@ torch::Tensor CostRegularizerImpl::forward(const torch::Tensor& volume, const to
   torch::Tensor x = AddSkip(up7_->forward(x6), x4);
   x = AddSkip(up9_->forward(x), x2);
   x = AddSkip(up11_->forward(x), x0);
+  return logits_->forward(x).squeeze(1);
+}
+
+torch::Tensor CostRegularizerImpl::ForwardInference(torch::Tensor volume, const torch::Tensor& ref) {
+  MVS2_CHECK(!is_training() && !torch::GradMode::is_enabled(),
+             "CostRegularizer::ForwardInference: only in eval mode without autograd");
+  // Each skip is added into in place by the level above it (its last reader).
+  torch::Tensor x0 = conv0_->ForwardFolded(std::move(volume), ref);
+  torch::Tensor x2 = conv2_->ForwardFolded(conv1_->ForwardFolded(x0));
+  torch::Tensor x4 = conv4_->ForwardFolded(conv3_->ForwardFolded(x2));
+  torch::Tensor x = conv6_->ForwardFolded(conv5_->ForwardFolded(x4));
+  x = up7_->ForwardFoldedInto(x, std::move(x4));
+  x = up9_->ForwardFoldedInto(x, std::move(x2));
+  x = up11_->ForwardFoldedInto(x, std::move(x0));
   return logits_->forward(x).squeeze(1);
 }
 

@@ -187,11 +187,12 @@ int64_t SceneInference::EstimateReferenceBytes(int width, int height, int num_so
   // and its masked copy, the warped features and their squares; per plane the count, mean, mean of squares,
   // variance and the concatenated chunk.
   const int64_t warp_per_plane = pixels * (num_sources * (14 + 2 * F) + 5 * F + 3);
-  // The cost volume (F + 1 channels) stays while the 3D U-Net runs; at the U-Net's finest scale the input
-  // conv's pre-activation, BN and ReLU outputs, the skip and the last deconvolution (about 3c alive at once),
-  // its coarser scales about c more in all, then the logits, softmax and confidence window (about 4).
+  // The cost volume (F + 1 channels) until the U-Net's first conv has read it (CostRegularizer::
+  // ForwardInference); at the finest scale that conv's output (c) and, at the end, the skip and the last
+  // upsampling's conv output (2c), its coarser scales about c more in all, then the logits, softmax and
+  // confidence window (about 4).
   const int64_t volume = pixels * D * (F + 1);
-  const int64_t regularizer = pixels * D * (4 * c + 4);
+  const int64_t regularizer = pixels * D * (2 * c + 4);
   const int64_t chunked_warp = warp_per_plane * chunk + (chunk < D ? volume : 0);
   // The full-resolution stages (2D features at scale 1 and 1/2, guided upsampling) come before and after.
   const int64_t full_resolution = full_pixels * 8 * net.base_channels;
