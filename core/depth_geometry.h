@@ -40,8 +40,9 @@ Eigen::Vector3d BackProjectPixel(const Camera& camera, const DepthMap& depth, in
 // axis are invalid, or where the neighbours jump by more than `max_relative_jump` of the depth (a depth
 // discontinuity, where no surface normal exists). `camera` is resized to the map when sizes differ.
 // `stride`: the neighbours are that many pixels away (> 1 averages out per-pixel depth noise, e.g. of a
-// photometric refinement that moves each pixel on its own).
+// photometric refinement that moves each pixel on its own). `num_threads`: rows in parallel (-1 = all cores);
+// the result does not depend on it. The camera must be of the pinhole family (undistorted).
 NormalMap NormalsFromDepth(const DepthMap& depth, const Camera& camera, double max_relative_jump = 0.05,
-                           int stride = 1);
+                           int stride = 1, int num_threads = 1);
 
 }  // namespace mvs2

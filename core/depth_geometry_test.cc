@@ -61,6 +61,40 @@ TEST(NormalsFromDepth, InvalidPixelsAndDiscontinuitiesGetNoNormal) {
   EXPECT_TRUE(normals.IsValid(3, 14));  // one-sided next to the jump
 }
 
+TEST(NormalsFromDepth, EqualsBackProjectedDifferencesOnAnyNumberOfThreads) {
+  // The same normals bit for bit on 1, 3 and all cores, and equal to the central difference of
+  // BackProjectPixel's points (the definition), on a noisy curved map with holes.
+  const Camera cam = Camera::Pinhole(37, 23, 30, 31, 18.5, 11);
+  DepthMap depth(37, 23);
+  for (int r = 0; r < 23; ++r)
+    for (int c = 0; c < 37; ++c)
+      depth.at(r, c) = (r * 5 + c * 3) % 17 == 0 ? 0.0f : 2.0f + 0.002f * (r - 11) * (r - 11) + 0.003f * ((r * c) % 7);
+  const NormalMap one = NormalsFromDepth(depth, cam, 0.05, 2, 1);
+  for (const int threads : {3, -1}) {
+    const NormalMap many = NormalsFromDepth(depth, cam, 0.05, 2, threads);
+    for (int r = 0; r < 23; ++r)
+      for (int c = 0; c < 37; ++c) ASSERT_EQ(one.normal(r, c), many.normal(r, c)) << r << "," << c << ", " << threads;
+  }
+  int checked = 0;
+  for (int r = 2; r < 21; ++r)
+    for (int c = 2; c < 35; ++c) {
+      const bool all = depth.IsValid(r, c) && depth.IsValid(r, c - 2) && depth.IsValid(r, c + 2) &&
+                       depth.IsValid(r - 2, c) && depth.IsValid(r + 2, c);
+      if (!all) continue;
+      const Eigen::Vector3d tx = BackProjectPixel(cam, depth, r, c + 2) - BackProjectPixel(cam, depth, r, c - 2);
+      const Eigen::Vector3d ty = BackProjectPixel(cam, depth, r + 2, c) - BackProjectPixel(cam, depth, r - 2, c);
+      Eigen::Vector3d n = tx.cross(ty).normalized();
+      if (n.dot(BackProjectPixel(cam, depth, r, c)) > 0) n = -n;
+      EXPECT_EQ(one.normal(r, c), n.cast<float>()) << r << "," << c;
+      ++checked;
+    }
+  EXPECT_GT(checked, 300);
+  // A distorted camera cannot be unprojected: the same error as before, and none for a map without depth.
+  const Camera distorted(CameraModelId::kSimpleRadial, 37, 23, {30, 18.5, 11, 0.1});
+  EXPECT_THROW(NormalsFromDepth(depth, distorted), Error);
+  EXPECT_NO_THROW(NormalsFromDepth(DepthMap(37, 23), distorted));
+}
+
 TEST(MapPixels, FollowColmapsDenseConvention) {
   EXPECT_EQ(MapPixelToImagePoint(3, 7), Eigen::Vector2d(7, 3));
   EXPECT_EQ(ImagePointToMapPixel({7.0, 3.0}), Eigen::Vector2i(7, 3));

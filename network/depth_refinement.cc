@@ -88,7 +88,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
 
   DepthMap out = depth;
   if (geometry.empty()) return out;
-  const NormalMap normals = NormalsFromDepth(depth, reference.camera);
+  const NormalMap normals = NormalsFromDepth(depth, reference.camera, 0.05, 1, options.num_threads);
   const float fx = static_cast<float>(reference.camera.fx()), fy = static_cast<float>(reference.camera.fy());
   const float cx = static_cast<float>(reference.camera.cx()), cy = static_cast<float>(reference.camera.cy());
   const int R = options.window_radius, S = options.window_step;
@@ -339,7 +339,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
   ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, 0); });
   if (wide) {
     // The second pass reads only the normals, computed before it starts, and writes only its own pixels.
-    wide_normals = NormalsFromDepth(out, reference.camera, 0.05, kRefinedNormalStride);
+    wide_normals = NormalsFromDepth(out, reference.camera, 0.05, kRefinedNormalStride, options.num_threads);
     ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, 1); });
   }
   if (stats != nullptr) {

@@ -772,7 +772,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
         }
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "photometric"), result.depth);
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kNormal, "photometric"),
-                 NormalsFromDepth(result.depth, views[v].camera, 0.05, normal_stride));
+                 NormalsFromDepth(result.depth, views[v].camera, 0.05, normal_stride, options.num_threads));
         // Written last: its presence marks the first pass of this image as complete.
         WriteMap(ConfidencePath(ws, name), result.confidence);
         records[v].raw = raw_keys[v];
@@ -820,7 +820,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
         }
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "geometric"), result.depth);
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kNormal, "geometric"),
-                               NormalsFromDepth(result.depth, views[v].camera, 0.05, normal_stride));
+                               NormalsFromDepth(result.depth, views[v].camera, 0.05, normal_stride, options.num_threads));
         WriteMap(OcclusionPath(ws, name), result.occlusion);
         records[v].raw = raw_keys[v];
         records[v].geometric = geometric_keys[v];
