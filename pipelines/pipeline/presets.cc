@@ -23,12 +23,13 @@ QualityPreset GetQualityPreset(const std::string& name) {
   preset.fusion.two_view_min_confidence = 0.7f;
   if (name == "fast") {
     preset.max_image_size = 800;
-    preset.num_depths = 64;
+    // 96 planes and the local refinement against two views (no wide search): on templeSparseRing 97.2% of the
+    // points in its box (110.7 k inside) against 96.1% (100.3 k) with 64 planes and one view, dino 172.7 k
+    // inside against 133.9 k, for about 0.1 s more per 640x480 view (docs/BENCHMARKS.md, "Quality"); 64 planes
+    // saved only 0.04 s per view once the U-Net's transposed convs ran through oneDNN.
+    preset.num_depths = 96;
     preset.num_views = 0;
-    // The local refinement against one view only, no wide search: on the rendered scenes F at 1% rose by
-    // 0.013-0.051 over none, for about 0.3 s per 640x480 view. min_num_pixels 3 with the two confident views
-    // instead of a plain 2: the same F within 0.03, and 96.2% of temple's points in its box instead of 93.9%.
-    preset.refine_views = 1;
+    preset.refine_views = 2;
     preset.refine_wide = 0;
     preset.fusion.min_num_pixels = 3;
   } else if (name == "default") {
