@@ -10,11 +10,13 @@ QualityPreset GetQualityPreset(const std::string& name) {
   // Sources: the weights' own group size (num_views 0). D: on the held-out scenes of bench/run_depth_bench.sh
   // (sources 2) the shipped weights, trained at D = 48, score Abs Rel 0.076 / 0.065 / 0.061 / 0.064 at D = 48 /
   // 64 / 96 / 128, and 4 sources instead of 2 nearly double the error (docs/BENCHMARKS.md, "Depth").
-  // Refinement (network/depth_refinement.h) and the fusion's 20 degrees of normal error: measured on the rendered
+  // Refinement (network/depth_refinement.h) and the fusion's 30 degrees of normal error: measured on the rendered
   // scenes and the Middlebury rings of bench/run_quality_bench.sh (docs/BENCHMARKS.md, "Quality"). The normals of
   // these maps come from their depth, noisier than those colmap's patch match estimates, which its default of 10
-  // degrees is made for: 20 kept 1.8-2.2x the points on the Middlebury rings at the same fraction in their boxes.
-  preset.fusion.max_normal_error = 20.0;
+  // degrees is made for, and noisier still after the per-pixel refinement: 20 kept 1.8-2.2x the points of 10 on
+  // the Middlebury rings at the same fraction in their boxes, and 30 another 9-10% (temple) and 16-17% (dino)
+  // over 20, at the same fractions, with every rendered scene's F at 1% within 0.001.
+  preset.fusion.max_normal_error = 30.0;
   // Two views that agree suffice where both pixels have network confidence 0.7 (FusionOptions'
   // two_view_min_confidence): on the same maps it kept 1.7x (temple) and 2.5x (dino) the points inside the
   // Middlebury boxes at the same fraction (97.1% and 99.9%), and raised every rendered scene's F-score at 1%; a
