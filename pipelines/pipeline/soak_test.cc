@@ -519,9 +519,13 @@ TEST_F(SoakTest, TwentyKillsAtRandomMomentsOfEveryStage) {
   EXPECT_EQ(ReadFile(out + "/fused.ply"), ReadFile(tmp / "reference/fused.ply"));
   EXPECT_EQ(ReadFile(out + "/fused.ply.vis"), ReadFile(tmp / "reference/fused.ply.vis"));
   // The mesh's header names its paths and poisson_mesher's timings: the same vertices, colours and triangles.
+  // Vertices bit for bit: colmap's poisson_mesher writes some as NaN, which no value equals.
   const colmap::PlyMesh mesh = colmap::ReadPlyMesh(out + "/meshed-poisson.ply");
   const colmap::PlyMesh reference_mesh = colmap::ReadPlyMesh(tmp / "reference/meshed-poisson.ply");
-  EXPECT_EQ(mesh.vertices, reference_mesh.vertices);
+  ASSERT_EQ(mesh.vertices.size(), reference_mesh.vertices.size());
+  EXPECT_EQ(std::memcmp(mesh.vertices.data(), reference_mesh.vertices.data(),
+                        mesh.vertices.size() * sizeof(Eigen::Vector3f)),
+            0);
   EXPECT_EQ(mesh.colors, reference_mesh.colors);
   EXPECT_EQ(mesh.triangles, reference_mesh.triangles);
   EXPECT_TRUE(TemporaryFiles(out).empty());
