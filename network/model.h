@@ -108,6 +108,8 @@ class CostInputConvImpl : public torch::nn::Module {
 
  private:
   torch::Tensor PreActivation(const torch::Tensor& volume, const torch::Tensor& ref);
+  // Adds the reference's share of the conv, with weights ref_weight (out, F, 3, 3, 3), to out (B, out, D, h, w).
+  void AddReferenceShare(const torch::Tensor& ref, const torch::Tensor& ref_weight, torch::Tensor* out) const;
 
   int64_t feature_channels_;
   torch::nn::Conv3d volume_conv_{nullptr};  // over [variance, seen]

@@ -33,21 +33,25 @@ CostInputConvImpl::CostInputConvImpl(int64_t feature_channels, int64_t out_chann
   if (reference_features_) ref_weight_.uniform_(-bound, bound);
 }
 
-torch::Tensor CostInputConvImpl::PreActivation(const torch::Tensor& volume, const torch::Tensor& ref) {
+void CostInputConvImpl::AddReferenceShare(const torch::Tensor& ref, const torch::Tensor& ref_weight,
+                                          torch::Tensor* out) const {
   namespace F = torch::nn::functional;
-  if (!reference_features_) return volume_conv_->forward(volume);
-  const int64_t D = volume.size(2);
+  const int64_t D = out->size(2);
   // Output plane d sees input planes d - 1, d, d + 1 through kernel depths 0, 1, 2; the reference is the same
   // on every plane, so its share is the sum of one 2D conv per kernel depth, less the slice that reads the
   // zero padding on the first and the last plane.
   std::vector<torch::Tensor> per_depth;
   for (int64_t k = 0; k < 3; ++k) {
-    per_depth.push_back(F::conv2d(ref, ref_weight_.select(2, k), F::Conv2dFuncOptions().padding(1)));
+    per_depth.push_back(F::conv2d(ref, ref_weight.select(2, k), F::Conv2dFuncOptions().padding(1)));
   }
-  const torch::Tensor full = per_depth[0] + per_depth[1] + per_depth[2];  // (B, out, h, w)
-  torch::Tensor out = volume_conv_->forward(volume) + full.unsqueeze(2);
-  out.select(2, 0).sub_(per_depth[0]);
-  out.select(2, D - 1).sub_(per_depth[2]);
+  out->add_((per_depth[0] + per_depth[1] + per_depth[2]).unsqueeze(2));  // (B, out, h, w) on every plane
+  out->select(2, 0).sub_(per_depth[0]);
+  out->select(2, D - 1).sub_(per_depth[2]);
+}
+
+torch::Tensor CostInputConvImpl::PreActivation(const torch::Tensor& volume, const torch::Tensor& ref) {
+  torch::Tensor out = volume_conv_->forward(volume);
+  if (reference_features_) AddReferenceShare(ref, ref_weight_, &out);
   return out;
 }
 
@@ -62,18 +66,8 @@ torch::Tensor CostInputConvImpl::ForwardFolded(torch::Tensor volume, const torch
   const torch::Tensor s = scale.view({-1, 1, 1, 1, 1});
   torch::Tensor out = F::conv3d(volume, volume_conv_->weight * s, F::Conv3dFuncOptions().bias(shift).padding(1));
   volume = torch::Tensor();
-  if (reference_features_) {
-    // As PreActivation, with the reference's weights scaled as well.
-    const torch::Tensor ref_weight = ref_weight_ * s;
-    std::vector<torch::Tensor> per_depth;
-    for (int64_t k = 0; k < 3; ++k) {
-      per_depth.push_back(F::conv2d(ref, ref_weight.select(2, k), F::Conv2dFuncOptions().padding(1)));
-    }
-    const int64_t D = out.size(2);
-    out.add_((per_depth[0] + per_depth[1] + per_depth[2]).unsqueeze(2));
-    out.select(2, 0).sub_(per_depth[0]);
-    out.select(2, D - 1).sub_(per_depth[2]);
-  }
+  // As PreActivation, with the reference's weights scaled as well.
+  if (reference_features_) AddReferenceShare(ref, ref_weight_ * s, &out);
   return out.relu_();
 }
 
