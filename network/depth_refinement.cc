@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <functional>
+#include <type_traits>
 #include <vector>
 
 #include <Eigen/Core>
@@ -32,6 +33,10 @@ void DepthRefinementOptions::Check() const {
              "depth refinement: the wide search's depths must be 0 (off) or in [3, 512], got " << wide_hypotheses);
   MVS2_CHECK(std::isfinite(wide_min_ncc) && wide_min_ncc > -1.0 && wide_min_ncc < 1.0,
              "depth refinement: wide_min_ncc must be in (-1, 1), got " << wide_min_ncc);
+  MVS2_CHECK(propagation_iterations >= 0 && propagation_iterations <= 16,
+             "depth refinement: propagation rounds must be in [0, 16], got " << propagation_iterations);
+  MVS2_CHECK(std::isfinite(propagation_min_window_std) && propagation_min_window_std >= 0.0,
+             "depth refinement: propagation_min_window_std must not be negative, got " << propagation_min_window_std);
   MVS2_CHECK(std::isfinite(min_window_std) && min_window_std >= 0.0,
              "depth refinement: min_window_std must not be negative, got " << min_window_std);
 }
@@ -45,6 +50,19 @@ std::vector<float> GreyFromRgb(const unsigned char* rgb, int width, int height) 
 }
 
 namespace {
+
+// The neighbours whose planes a pixel tries in a propagation round: the four next to it, and four further out
+// along the same axes, so that a surface crosses a gap of wrong pixels in a few rounds.
+constexpr std::array<std::array<int, 2>, 8> kPropagationOffsets = {
+    {{-1, 0}, {1, 0}, {0, -1}, {0, 1}, {-5, 0}, {5, 0}, {0, -5}, {0, 5}}};
+
+// A neighbour's plane is tried only where it differs from the pixel's own, and from the planes tried before it,
+// by more than this much depth (relative) or this cosine between normals.
+constexpr float kSamePlaneDepth = 1e-3f;
+constexpr float kSamePlaneCos = 0.995f;
+// Planes a pixel tries per sweep, at most: those of the neighbours that scored best at their own pixels. On the
+// rendered scenes and templeSparseRing 4 scored as all 8 (docs/BENCHMARKS.md, "Quality"), in less time.
+constexpr int kMaxPlanesTried = 4;
 
 struct SourceGeometry {
   Eigen::Matrix3f M;  // K_s R_rs: reference-camera point to (unnormalized) source pixel
@@ -114,6 +132,8 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
   const int K = options.num_hypotheses, center = K / 2;
   const int num_sources = static_cast<int>(geometry.size());
   const float min_var = static_cast<float>(options.min_window_std * options.min_window_std);
+  const float min_propagation_var =
+      static_cast<float>(options.propagation_min_window_std * options.propagation_min_window_std);
   std::vector<float> local_scales(K);
   for (int k = 0; k < K; ++k) local_scales[k] = 1.0f + static_cast<float>((k - center) * options.relative_step);
   // The wide search's depths, uniform in inverse depth over the reference's range.
@@ -122,17 +142,24 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     const double a = wide_depths.size() == 1 ? 0.5 : static_cast<double>(k) / (wide_depths.size() - 1);
     wide_depths[k] = static_cast<float>(1.0 / ((1.0 - a) / reference.depth_min + a / reference.depth_max));
   }
-  const int max_k = std::max(K, options.wide_hypotheses);
+  const int max_k = std::max({K, options.wide_hypotheses, kMaxPlanesTried});
 
   std::vector<std::array<size_t, 6>> row_stats(height, std::array<size_t, 6>{});
   // Pixels the wide search placed (their window was fronto-parallel), and the normals of the refined map that
   // the second pass gives their windows.
   Mask from_wide(width, height, 0);
   NormalMap wide_normals;
+  // The propagation's state: the planes of the round before (depth and normal) and each pixel's best score so
+  // far (NaN = not scored yet; -2 = no plane of it was seen by two sources), and the planes it writes.
+  DepthMap prev_depth;
+  NormalMap prev_normals, next_normals;
+  DepthMap best_scores, prev_scores;
+  std::vector<size_t> line_propagated(std::max(width, height), 0);
+  bool propagation_forward = true;
   // pass 0: every pixel with depth; pass 1: a local search again for those of the wide search, now with the
   // normal of their refined neighbourhood.
   auto process_row = [&](size_t row_index, int pass) {
-    const int row = static_cast<int>(row_index);
+    int row = static_cast<int>(row_index);  // the propagation's column sweeps move it
     // pixels, refined, flat, low score, range edge, found by the wide search
     std::array<size_t, 6>& counts = row_stats[row];
     std::vector<float> ref_values(num_taps);
@@ -140,6 +167,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     std::vector<float> ax(num_taps), ay(num_taps), az(num_taps);
     std::vector<float> sum(max_k), sum_sq(max_k), cross(max_k), us(max_k), vs(max_k), scales(max_k);
     std::vector<char> inside(max_k);
+    std::vector<float> plane_scales(static_cast<size_t>(num_taps) * kMaxPlanesTried);
     std::vector<float> scores(static_cast<size_t>(num_sources) * max_k), aggregated(max_k), valid_scores;
     float var = 0.0f;
     const Window* w = &fine;
@@ -168,7 +196,11 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     // aggregated[0, n) for the window at tap_points scaled by scales[0, n) (the plane moved along the rays):
     // the mean of the better half of the sources that see the whole window; -2 where none does. Returns the
     // best index, -1 when no source sees the window at any scale.
-    auto sweep = [&](int n) {
+    // With per_tap (the propagation's planes), plane k's tap t is scaled by plane_scales[t * n + k] instead:
+    // tap_points are then the taps' rays at unit depth and each plane gives every tap its own depth.
+    auto sweep_impl = [&](int n, auto per_tap) {
+      constexpr bool kPerTap = decltype(per_tap)::value;
+      auto scale = [&](int t, int k) { return kPerTap ? plane_scales[static_cast<size_t>(t) * n + k] : scales[k]; };
       for (int s = 0; s < num_sources; ++s) {
         const SourceGeometry& g = geometry[s];
         for (int t = 0; t < w->size; ++t) {
@@ -185,8 +217,8 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         for (int k = 0; k < n; ++k) {
           inside[k] = 1;
           for (const int t : w->corners) {
-            const float z = scales[k] * az[t] + bz;
-            const float u = (scales[k] * ax[t] + bx) / z, v = (scales[k] * ay[t] + by) / z;
+            const float z = scale(t, k) * az[t] + bz;
+            const float u = (scale(t, k) * ax[t] + bx) / z, v = (scale(t, k) * ay[t] + by) / z;
             if (!(z > 0.0f && u >= 0.0f && v >= 0.0f && u <= max_u && v <= max_v)) inside[k] = 0;
           }
           any_inside = any_inside || inside[k];
@@ -196,9 +228,10 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         for (int t = 0; any_inside && t < w->size; ++t) {
           const float reference_value = ref_values[t];
           for (int k = 0; k < n; ++k) {
-            const float inv_z = 1.0f / (scales[k] * az[t] + bz);
-            us[k] = std::max(0.0f, std::min(max_u, (scales[k] * ax[t] + bx) * inv_z));
-            vs[k] = std::max(0.0f, std::min(max_v, (scales[k] * ay[t] + by) * inv_z));
+            const float sk = scale(t, k);
+            const float inv_z = 1.0f / (sk * az[t] + bz);
+            us[k] = std::max(0.0f, std::min(max_u, (sk * ax[t] + bx) * inv_z));
+            vs[k] = std::max(0.0f, std::min(max_v, (sk * ay[t] + by) * inv_z));
           }
           for (int k = 0; k < n; ++k) {
             const int x0 = std::min(static_cast<int>(us[k]), g.width - 2);
@@ -222,29 +255,47 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
           scores[static_cast<size_t>(s) * n + k] = score;
         }
       }
+      // The wide search (strict) needs two sources to agree: one source alone finds a match somewhere along a
+      // long enough range.
+      const size_t needed = strict ? std::min<size_t>(2, num_sources) : 1;
       int best = -1;
       for (int k = 0; k < n; ++k) {
-        valid_scores.clear();
+        size_t num_valid = 0;
+        float total = 0.0f, top = -2.0f;
         for (int s = 0; s < num_sources; ++s) {
           const float v = scores[static_cast<size_t>(s) * n + k];
-          if (!std::isnan(v)) valid_scores.push_back(v);
+          if (std::isnan(v)) continue;
+          ++num_valid;
+          total += v;
+          top = std::max(top, v);
         }
-        // The wide search (strict) needs two sources to agree: one source alone finds a match somewhere along a
-        // long enough range.
-        const size_t needed = strict ? std::min<size_t>(2, num_sources) : 1;
-        if (valid_scores.size() < needed) {
+        if (num_valid < needed) {
           aggregated[k] = -2.0f;
           continue;
         }
-        const size_t keep = std::max(needed, (valid_scores.size() + 1) / 2);
-        std::partial_sort(valid_scores.begin(), valid_scores.begin() + keep, valid_scores.end(), std::greater<float>());
-        float total = 0.0f;
-        for (size_t i = 0; i < keep; ++i) total += valid_scores[i];
-        aggregated[k] = total / keep;
+        const size_t keep = std::max(needed, (num_valid + 1) / 2);
+        if (keep == 1) {
+          aggregated[k] = top;
+        } else if (keep == num_valid && keep <= 2) {
+          aggregated[k] = total / keep;  // the sum of two in either order
+        } else {
+          valid_scores.clear();
+          for (int s = 0; s < num_sources; ++s) {
+            const float v = scores[static_cast<size_t>(s) * n + k];
+            if (!std::isnan(v)) valid_scores.push_back(v);
+          }
+          std::partial_sort(valid_scores.begin(), valid_scores.begin() + keep, valid_scores.end(),
+                            std::greater<float>());
+          total = 0.0f;
+          for (size_t i = 0; i < keep; ++i) total += valid_scores[i];
+          aggregated[k] = total / keep;
+        }
         if (best < 0 || aggregated[k] > aggregated[best]) best = k;
       }
       return best;
     };
+    auto sweep = [&](int n) { return sweep_impl(n, std::false_type()); };
+    auto sweep_planes = [&](int n) { return sweep_impl(n, std::true_type()); };
 
     // The local search around depth d with normal n: 0 and the refined depth, or why not (3 low score,
     // 4 range edge).
@@ -279,6 +330,118 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       return var / w->size >= min_var;
     };
 
+    if (pass >= 2) {
+      // The propagation. Pass 4 scores the own plane of every pixel whose window has the propagation's texture
+      // (row by row); the others take no part. Pass 2 then sweeps along
+      // this row (index = row), pass 3 down a column (index = column), forwards or backwards by
+      // `propagation_forward`, patch-match style: each textured pixel tries the planes of those of its
+      // neighbours that scored better than it at their own pixels (the best kMaxPlanesTried of them), through its own
+      // ray, and takes the best that both sources see. Neighbours on the sweep's own line are read as this sweep
+      // left them (the pixel before has just been updated, so a plane crosses the image in one sweep); the
+      // others as the sweep before left them, which no other thread writes.
+      strict = true;
+      w = &fine;
+      const Eigen::Vector3f fronto(0.0f, 0.0f, -1.0f);
+      const bool along_row = pass != 3;
+      const int line = static_cast<int>(row_index);
+      const int length = along_row ? width : height;
+      std::array<float, kMaxPlanesTried> plane_depth{}, plane_rank{};
+      std::array<Eigen::Vector3f, kMaxPlanesTried> plane_normal;
+      // Scores planes [0, num_planes) at pixel (row, col) into aggregated[]; the best index, or -1.
+      auto score_planes = [&](int col, const Eigen::Vector3f& ray, int num_planes) {
+        for (int t = 0; t < w->size; ++t) {
+          tap_points[t] = Eigen::Vector3f((col + w->taps[t].x() - cx) / fx, (row + w->taps[t].y() - cy) / fy, 1.0f);
+        }
+        // Every plane's depth at every tap, on the taps' rays at unit depth (fronto-parallel where the plane is
+        // seen at a grazing angle, as place_window does).
+        for (int k = 0; k < num_planes; ++k) {
+          const float zc = plane_depth[k];
+          const float nX = plane_normal[k].dot(ray) * zc;
+          bool planar = true;
+          for (int t = 0; t < w->size && planar; ++t) {
+            const float denom = plane_normal[k].dot(tap_points[t]);
+            const float z = std::abs(denom) > 1e-6f ? nX / denom : -1.0f;
+            if (!(z > 0.5f * zc && z < 2.0f * zc)) planar = false;
+            plane_scales[static_cast<size_t>(t) * num_planes + k] = z;
+          }
+          if (!planar) {
+            for (int t = 0; t < w->size; ++t) plane_scales[static_cast<size_t>(t) * num_planes + k] = zc;
+          }
+        }
+        return sweep_planes(num_planes);
+      };
+      for (int i = 0; i < length; ++i) {
+        const int pos = propagation_forward ? i : length - 1 - i;
+        row = along_row ? line : pos;
+        const int col = along_row ? pos : line;
+        const float d = out.at(row, col);
+        if (!(d > 0.0f) || row - R < 0 || col - R < 0 || row + R >= height || col + R >= width) continue;
+        float& best = best_scores.at(row, col);
+        // The sweeps skip what the scoring pass left unscored: flat windows.
+        if (pass != 4 && std::isnan(best)) continue;
+        if (pass == 4 && (!load_window(col) || var / w->size < min_propagation_var)) continue;
+        Eigen::Vector3f n = next_normals.normal(row, col);
+        if (n.squaredNorm() < 0.5f) n = fronto;
+        const Eigen::Vector3f ray((col - cx) / fx, (row - cy) / fy, 1.0f);
+        if (pass == 4) {
+          plane_depth[0] = d;
+          plane_normal[0] = n;
+          best = score_planes(col, ray, 1) < 0 ? -2.0f : aggregated[0];
+          continue;
+        }
+        int num_planes = 0;
+        for (const auto& offset : kPropagationOffsets) {
+          const int r = row + offset[1], c = col + offset[0];
+          if (r < 0 || c < 0 || r >= height || c >= width) continue;
+          const bool on_line = along_row ? r == row : c == col;
+          const float rank = on_line ? best_scores.at(r, c) : prev_scores.at(r, c);
+          if (!(rank > best)) continue;  // also where the neighbour has no score
+          const float dn = on_line ? out.at(r, c) : prev_depth.at(r, c);
+          Eigen::Vector3f nn = on_line ? next_normals.normal(r, c) : prev_normals.normal(r, c);
+          if (nn.squaredNorm() < 0.5f) nn = fronto;
+          // The neighbour's plane through this pixel's ray; planes seen edge-on are not tried.
+          const Eigen::Vector3f Xn((c - cx) / fx * dn, (r - cy) / fy * dn, dn);
+          const float denom = nn.dot(ray);
+          if (std::abs(denom) < 1e-6f) continue;
+          const float z = nn.dot(Xn) / denom;
+          if (!(z > 0.8f * dn && z < 1.25f * dn)) continue;
+          if (std::abs(z - d) < kSamePlaneDepth * d && nn.dot(n) > kSamePlaneCos) continue;
+          bool seen = false;
+          for (int k = 0; k < num_planes && !seen; ++k) {
+            seen = std::abs(z - plane_depth[k]) < kSamePlaneDepth * z && nn.dot(plane_normal[k]) > kSamePlaneCos;
+          }
+          if (seen) continue;
+          // Kept in order of rank, the best kMaxPlanesTried.
+          int k = std::min(num_planes, kMaxPlanesTried - 1);
+          if (num_planes == kMaxPlanesTried && rank <= plane_rank[k]) continue;
+          for (; k > 0 && plane_rank[k - 1] < rank; --k) {
+            plane_depth[k] = plane_depth[k - 1];
+            plane_normal[k] = plane_normal[k - 1];
+            plane_rank[k] = plane_rank[k - 1];
+          }
+          plane_depth[k] = z;
+          plane_normal[k] = nn;
+          plane_rank[k] = rank;
+          num_planes = std::min(num_planes + 1, kMaxPlanesTried);
+        }
+        if (num_planes == 0) continue;
+        load_window(col);
+        if (score_planes(col, ray, num_planes) < 0) continue;
+        int chosen = -1;
+        for (int k = 0; k < num_planes; ++k) {
+          if (aggregated[k] > best && aggregated[k] >= options.min_ncc) {
+            best = aggregated[k];
+            chosen = k;
+          }
+        }
+        if (chosen >= 0) {
+          out.at(row, col) = plane_depth[chosen];
+          next_normals.set_normal(row, col, plane_normal[chosen]);
+          ++line_propagated[line];
+        }
+      }
+      return;
+    }
     if (pass == 1) {
       for (int col = 0; col < width; ++col) {
         if (from_wide.at(row, col) == 0) continue;
@@ -342,6 +505,22 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     wide_normals = NormalsFromDepth(out, reference.camera, 0.05, kRefinedNormalStride, options.num_threads);
     ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, 1); });
   }
+  if (options.propagation_iterations > 0) {
+    next_normals = NormalsFromDepth(out, reference.camera, 0.05, kRefinedNormalStride, options.num_threads);
+    best_scores = DepthMap(width, height, std::nanf(""));
+    propagation_forward = true;
+    ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, 4); });
+    // Sweeps along rows and down columns in turn, forwards then backwards: right, down, left, up, ...
+    for (int round = 0; round < options.propagation_iterations; ++round) {
+      prev_depth = out;
+      prev_normals = next_normals;
+      prev_scores = best_scores;
+      const bool along_rows = round % 2 == 0;
+      propagation_forward = (round / 2) % 2 == 0;
+      ParallelFor(along_rows ? height : width, options.num_threads,
+                  [&](size_t line, int) { process_row(line, along_rows ? 2 : 3); });
+    }
+  }
   if (stats != nullptr) {
     *stats = DepthRefinementStats();
     for (const auto& c : row_stats) {
@@ -352,6 +531,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       stats->range_edge += c[4];
       stats->wide += c[5];
     }
+    for (const size_t p : line_propagated) stats->propagated += p;
     stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
   return out;

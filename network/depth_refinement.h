@@ -37,6 +37,17 @@ struct DepthRefinementOptions {
   // the best; the pixel takes that depth when both scores reach wide_min_ncc. 0 = no wide search.
   int wide_hypotheses = 0;
   double wide_min_ncc = 0.6;
+  // Then this many rounds of patch-match propagation: every textured pixel tries the planes (depth and normal)
+  // of `kPropagationOffsets` neighbours, intersected with its own ray, and takes the one that both sources score
+  // best, where that beats its own plane's score and reaches min_ncc. A surface the network blurred into the
+  // background behind it is then taken over from the pixels of it that the searches above did place. 0 = off.
+  int propagation_iterations = 0;
+  // Pixels whose window's grey standard deviation is below this (8-bit levels) take no part in the propagation:
+  // their NCC is mostly noise, a few levels on a dark backdrop, and two sources then agree on a neighbour's
+  // plane by chance. On templeSparseRing 4 kept 97.3% of the fused points in its box against 97.0% with the
+  // flat windows' 2 above, for 0.5% fewer points inside it; the rendered scenes did not change (their windows
+  // have more texture).
+  double propagation_min_window_std = 4.0;
   // LibTorch-free worker threads (-1 = all cores).
   int num_threads = -1;
 
@@ -60,6 +71,7 @@ struct DepthRefinementStats {
   size_t low_score = 0;    // kept: best score below min_ncc, or no source sees the window
   size_t range_edge = 0;   // kept: best at an end of the tried range
   size_t wide = 0;         // moved to the optimum of the wide search
+  size_t propagated = 0;   // took a neighbour's plane in the propagation (counted once per pixel and round)
   double seconds = 0.0;
 };
 

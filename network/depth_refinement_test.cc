@@ -125,12 +125,66 @@ TEST(DepthRefinement, TheWideSearchFindsADepthFarFromTheStartAndTheLocalOneDoesN
   EXPECT_GT(stats.wide, stats.pixels / 2);
 }
 
+TEST(DepthRefinement, PropagationCarriesAPlaneFromAPatchOfASurfaceToTheRestOfIt) {
+  // The whole plane 25% too far (outside the local search's range, and no wide search), but for one small patch
+  // at its true depth: as the network's depth where it blurs a surface into the background behind it.
+  const Rendered r = RenderSlantedPlane(3);
+  const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
+  DepthMap start = Scaled(r.truth, 1.25f);
+  for (int row = 34; row < 40; ++row) {
+    for (int col = 46; col < 52; ++col) start.at(row, col) = r.truth.at(row, col);
+  }
+  DepthRefinementOptions options;
+  options.num_threads = 2;
+  const DepthMap local = RefineDepth(r.views[0], start, sources, options);
+  EXPECT_LT(FractionWithin(local, r.truth, 0.01, 5), 0.02);
+
+  // Four sweeps (right, down, left, up) carry the patch's plane over the whole surface.
+  options.propagation_iterations = 4;
+  DepthRefinementStats stats;
+  const DepthMap propagated = RefineDepth(r.views[0], start, sources, options, &stats);
+  EXPECT_GT(FractionWithin(propagated, r.truth, 0.01, 5), 0.9);
+  EXPECT_GT(FractionWithin(propagated, r.truth, 0.004, 5), 0.8);
+  EXPECT_GT(stats.propagated, stats.pixels * 8 / 10);
+  // One sweep along the rows carries it along the patch's rows only (and 5 pixels up and down, from the
+  // farther neighbours): the sweeps are what crosses the image, not many small steps.
+  options.propagation_iterations = 1;
+  const DepthMap one = RefineDepth(r.views[0], start, sources, options);
+  const double fraction = FractionWithin(one, r.truth, 0.01, 5);
+  EXPECT_GT(fraction, 0.05);
+  EXPECT_LT(fraction, 0.5);
+
+  // The same maps on any number of threads: each sweep reads the lines of the others as the sweep before left
+  // them.
+  options.propagation_iterations = 4;
+  for (const int threads : {1, 3}) {
+    options.num_threads = threads;
+    EXPECT_EQ(RefineDepth(r.views[0], start, sources, options).data(), propagated.data()) << threads << " threads";
+  }
+}
+
+TEST(DepthRefinement, PropagationMovesNothingWhereThePhotosCannotDecide) {
+  Rendered r = RenderSlantedPlane(3);
+  DepthMap start = Scaled(r.truth, 1.25f);
+  for (int row = 34; row < 40; ++row) {
+    for (int col = 46; col < 52; ++col) start.at(row, col) = r.truth.at(row, col);
+  }
+  for (RefinementView& view : r.views) std::fill(view.grey.begin(), view.grey.end(), 128.0f);
+  const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
+  DepthRefinementOptions options;
+  options.propagation_iterations = 4;
+  DepthRefinementStats stats;
+  EXPECT_EQ(RefineDepth(r.views[0], start, sources, options, &stats).data(), start.data());
+  EXPECT_EQ(stats.propagated, 0u);
+}
+
 TEST(DepthRefinement, PixelsWithoutDepthStayWithout) {
   const Rendered r = RenderSlantedPlane(2);
   DepthMap start = Scaled(r.truth, 1.005f);
   for (int col = 0; col < start.width(); ++col) start.at(30, col) = 0.0f;
   DepthRefinementOptions options;
   options.wide_hypotheses = 32;
+  options.propagation_iterations = 2;
   const DepthMap refined = RefineDepth(r.views[0], start, {r.views[1]}, options);
   for (int col = 0; col < start.width(); ++col) EXPECT_EQ(refined.at(30, col), 0.0f);
 }
@@ -148,6 +202,9 @@ TEST(DepthRefinement, RejectsOptionsOutsideTheirRanges) {
   check([](DepthRefinementOptions* o) { o->min_ncc = 1.0; });
   check([](DepthRefinementOptions* o) { o->wide_hypotheses = 2; });
   check([](DepthRefinementOptions* o) { o->min_window_std = NAN; });
+  check([](DepthRefinementOptions* o) { o->propagation_iterations = -1; });
+  check([](DepthRefinementOptions* o) { o->propagation_iterations = 17; });
+  check([](DepthRefinementOptions* o) { o->propagation_min_window_std = -1.0; });
   DepthRefinementOptions ok;
   EXPECT_NO_THROW(ok.Check());
   // The wide search needs the reference's depth range.

@@ -92,6 +92,8 @@ void PatchMatchStereoOptions::Check() const {
              "patch_match_stereo: --refine_views must be in [0, 16] (0 = no refinement), got " << refine_views);
   MVS2_CHECK(refine_wide == 0 || (refine_wide >= 3 && refine_wide <= 512),
              "patch_match_stereo: --refine_wide must be 0 (off) or in [3, 512], got " << refine_wide);
+  MVS2_CHECK(refine_propagation >= 0 && refine_propagation <= 16,
+             "patch_match_stereo: --refine_propagation must be in [0, 16] (0 = off), got " << refine_propagation);
   MVS2_CHECK(num_threads == -1 || num_threads >= 1,
              "patch_match_stereo: --num_threads must be -1 (all cores) or at least 1, got " << num_threads);
   MVS2_CHECK(!memory_budget_gb || std::isfinite(*memory_budget_gb),
@@ -383,6 +385,7 @@ DepthMap RefineAgainstNeighbours(const ViewSet& views, int v, const DepthMap& de
   network::DepthRefinementOptions refine;
   refine.num_threads = options.num_threads;
   refine.wide_hypotheses = options.refine_wide;
+  refine.propagation_iterations = options.refine_propagation;
   return network::RefineDepth(reference, depth, sources, refine, stats);
 }
 
@@ -652,6 +655,11 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
                 << FormatExact(r.wide_min_ncc) << " " << r.window_radius << " " << r.window_step << " "
                 << r.num_hypotheses << " " << FormatExact(r.relative_step) << " " << FormatExact(r.min_ncc) << " "
                 << FormatExact(r.min_window_std);
+    // Only when on, so that maps made before the propagation existed keep their keys.
+    if (options.refine_propagation > 0) {
+      network_key << " propagation " << options.refine_propagation << " "
+                  << FormatExact(r.propagation_min_window_std);
+    }
   }
   std::vector<std::string> raw_keys(views.size());
   for (const int v : keyed) {
@@ -768,6 +776,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
           refinement.pixels += refined.pixels;
           refinement.refined += refined.refined;
           refinement.wide += refined.wide;
+          refinement.propagated += refined.propagated;
           refinement.seconds += refined.seconds;
         }
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "photometric"), result.depth);
@@ -785,6 +794,10 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
              << std::fixed << std::setprecision(1) << 100.0 * refinement.refined / refinement.pixels << "%)"
              << std::defaultfloat;
         if (options.refine_wide > 0) *log << ", and " << refinement.wide << " by the wide search";
+        if (options.refine_propagation > 0) {
+          *log << ", then " << refinement.propagated << " to a neighbour's plane in " << options.refine_propagation
+               << " propagation rounds";
+        }
         *log << ", in " << Progress::FormatDuration(refinement.seconds) << std::endl;
       }
     }

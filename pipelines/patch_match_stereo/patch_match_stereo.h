@@ -107,6 +107,9 @@ struct PatchMatchStereoOptions {
   // The refinement's wide search (DepthRefinementOptions::wide_hypotheses): where the photos do not confirm the
   // network's depth, sweep this many depths over the view's range; 0 = off. Nothing without refine_views.
   int refine_wide = 48;
+  // The refinement's patch-match propagation (DepthRefinementOptions::propagation_iterations): rounds in which
+  // every pixel tries its neighbours' planes; 0 = off. Nothing without refine_views.
+  int refine_propagation = 0;
   // Masks of the workspace images, MASK_PATH/NAME.png as COLMAP's --StereoFusion.mask_path names them (zero =
   // excluded; resized with nearest neighbour to the map size): masked pixels get no depth and no confidence in
   // the maps computed by this run, so the geometric pass and fusion never see them. A missing mask is an error

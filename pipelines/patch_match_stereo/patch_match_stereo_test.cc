@@ -203,6 +203,13 @@ TEST_F(PatchMatchStereoTest, RerunWithOtherOptionsOrInputsRecomputesWhatChanged)
   const PatchMatchStereoSummary back = RunPatchMatchStereo(Options(ws));
   EXPECT_EQ(back.num_stale, 6);
   EXPECT_EQ(colmap::ReadDepthMap(MapsOf(ws, names[0])[0]).data(), original.data());
+  // The refinement's propagation is part of the maps' inputs too.
+  PatchMatchStereoOptions propagation = Options(ws);
+  ASSERT_GT(propagation.refine_views, 0);
+  propagation.refine_propagation = 2;
+  EXPECT_EQ(RunPatchMatchStereo(propagation).num_stale, 6);
+  EXPECT_EQ(RunPatchMatchStereo(propagation).num_resumed, 6);
+  EXPECT_EQ(RunPatchMatchStereo(Options(ws)).num_stale, 6);
 
   // One photo changed: its maps, and the geometric maps of the references that use it as a source.
   const colmap::Reconstruction model = colmap::ReadSparseModel(ws + "/sparse");

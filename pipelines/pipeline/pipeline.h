@@ -36,6 +36,7 @@ struct PipelineOptions {
   std::optional<int> num_views;
   std::optional<int> refine_views;
   std::optional<int> refine_wide;
+  std::optional<int> refine_propagation;
   std::optional<int> min_num_pixels;  // fusion: views that must agree on a point
 
   // Network checkpoint; empty = network::DefaultWeightsPath().

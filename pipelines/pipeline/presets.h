@@ -17,6 +17,7 @@ struct QualityPreset {
   int num_views = 0;          // source views per reference; 0 = the weights' group size minus one
   int refine_views = 0;       // photometric refinement of the depth against this many neighbours; 0 = off
   int refine_wide = 0;        // the refinement's wide search: depths swept where the local one fails; 0 = off
+  int refine_propagation = 0; // the refinement's patch-match propagation rounds; 0 = off
   fusion::FusionOptions fusion;
   fusion::PointFilterOptions filters;
 };

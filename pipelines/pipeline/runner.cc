@@ -61,6 +61,7 @@ void Pipeline::CheckOptions() {
   if (o.num_views) p.num_views = *o.num_views;
   if (o.refine_views) p.refine_views = *o.refine_views;
   if (o.refine_wide) p.refine_wide = *o.refine_wide;
+  if (o.refine_propagation) p.refine_propagation = *o.refine_propagation;
   if (o.min_num_pixels) p.fusion.min_num_pixels = *o.min_num_pixels;
   p.fusion.num_threads = o.num_threads;
   MVS2_CHECK(p.max_image_size == -1 || p.max_image_size >= 32,
@@ -334,7 +335,10 @@ std::vector<Pipeline::Stage> Pipeline::BuildStages(const std::string& fingerprin
                      {"weights_hash", settings_.weights_hash},
                      {"num_depths", std::to_string(p.num_depths)},
                      {"num_views", std::to_string(p.num_views)},
-                     {"refine", std::to_string(p.refine_views) + " views, wide " + std::to_string(p.refine_wide)},
+                     {"refine", std::to_string(p.refine_views) + " views, wide " + std::to_string(p.refine_wide) +
+                                    (p.refine_propagation > 0
+                                         ? ", propagation " + std::to_string(p.refine_propagation)
+                                         : "")},
                      {"device", options_.device},
                      {"adapt_iters", std::to_string(options_.adapt_iters)},
                      {"masks_hash", masks_hash},
