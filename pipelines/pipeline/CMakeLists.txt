@@ -70,6 +70,10 @@ if(MVS2_BUILD_TESTS)
     SOURCES
       memory_plan_test.cc
     LIBS mvs2_pipeline)
+  mvs2_test(presets_test
+    SOURCES
+      presets_test.cc
+    LIBS mvs2_pipeline)
   # Runs the real mvs2-pipeline binary; writes its own small checkpoint (network/checkpoint.h).
   mvs2_test(pipeline_test
     SOURCES

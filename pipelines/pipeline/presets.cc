@@ -33,6 +33,7 @@ QualityPreset GetQualityPreset(const std::string& name) {
     preset.num_views = 0;
     preset.refine_views = 2;
     preset.refine_wide = 0;
+    preset.refine_propagation = 1;
     preset.fusion.min_num_pixels = 3;
   } else if (name == "default") {
     preset.max_image_size = 1600;
@@ -40,6 +41,7 @@ QualityPreset GetQualityPreset(const std::string& name) {
     preset.num_views = 0;
     preset.refine_views = 2;
     preset.refine_wide = 48;
+    preset.refine_propagation = 2;
     preset.fusion.min_num_pixels = 3;
   } else if (name == "high") {
     preset.max_image_size = 2400;
@@ -47,6 +49,7 @@ QualityPreset GetQualityPreset(const std::string& name) {
     preset.num_views = 0;
     preset.refine_views = 4;
     preset.refine_wide = 96;
+    preset.refine_propagation = 4;
     preset.fusion.min_num_pixels = 3;
   } else {
     MVS2_THROW("--quality must be fast, default or high, got '" << name << "'");
