@@ -35,8 +35,8 @@ void DepthRefinementOptions::Check() const {
              "depth refinement: wide_min_ncc must be in (-1, 1), got " << wide_min_ncc);
   MVS2_CHECK(propagation_iterations >= 0 && propagation_iterations <= 16,
              "depth refinement: propagation rounds must be in [0, 16], got " << propagation_iterations);
-  MVS2_CHECK(std::isfinite(propagation_min_window_std) && propagation_min_window_std >= 0.0,
-             "depth refinement: propagation_min_window_std must not be negative, got " << propagation_min_window_std);
+  MVS2_CHECK(std::isfinite(search_min_window_std) && search_min_window_std >= 0.0,
+             "depth refinement: search_min_window_std must not be negative, got " << search_min_window_std);
   MVS2_CHECK(std::isfinite(min_window_std) && min_window_std >= 0.0,
              "depth refinement: min_window_std must not be negative, got " << min_window_std);
 }
@@ -106,7 +106,8 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
 
   DepthMap out = depth;
   if (geometry.empty()) return out;
-  const NormalMap normals = NormalsFromDepth(depth, reference.camera, 0.05, 1, options.num_threads);
+  // The network's normals, for the first pass; released after it (the propagation needs the memory).
+  NormalMap normals = NormalsFromDepth(depth, reference.camera, 0.05, 1, options.num_threads);
   const float fx = static_cast<float>(reference.camera.fx()), fy = static_cast<float>(reference.camera.fy());
   const float cx = static_cast<float>(reference.camera.cx()), cy = static_cast<float>(reference.camera.cy());
   const int R = options.window_radius, S = options.window_step;
@@ -132,8 +133,8 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
   const int K = options.num_hypotheses, center = K / 2;
   const int num_sources = static_cast<int>(geometry.size());
   const float min_var = static_cast<float>(options.min_window_std * options.min_window_std);
-  const float min_propagation_var =
-      static_cast<float>(options.propagation_min_window_std * options.propagation_min_window_std);
+  const float min_search_var =
+      static_cast<float>(options.search_min_window_std * options.search_min_window_std);
   std::vector<float> local_scales(K);
   for (int k = 0; k < K; ++k) local_scales[k] = 1.0f + static_cast<float>((k - center) * options.relative_step);
   // The wide search's depths, uniform in inverse depth over the reference's range.
@@ -217,9 +218,10 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         for (int k = 0; k < n; ++k) {
           inside[k] = 1;
           for (const int t : w->corners) {
+            // 0 <= u <= max_u with u = x / z, z > 0, without the divisions.
             const float z = scale(t, k) * az[t] + bz;
-            const float u = (scale(t, k) * ax[t] + bx) / z, v = (scale(t, k) * ay[t] + by) / z;
-            if (!(z > 0.0f && u >= 0.0f && v >= 0.0f && u <= max_u && v <= max_v)) inside[k] = 0;
+            const float x = scale(t, k) * ax[t] + bx, y = scale(t, k) * ay[t] + by;
+            if (!(z > 0.0f && x >= 0.0f && y >= 0.0f && x <= max_u * z && y <= max_v * z)) inside[k] = 0;
           }
           any_inside = any_inside || inside[k];
           sum[k] = sum_sq[k] = cross[k] = 0.0f;
@@ -331,8 +333,8 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     };
 
     if (pass >= 2) {
-      // The propagation. Pass 4 scores the own plane of every pixel whose window has the propagation's texture
-      // (row by row); the others take no part. Pass 2 then sweeps along
+      // The propagation. Pass 4 scores the own plane of every pixel whose window has the searches' texture
+      // (search_min_window_std; row by row); the others take no part. Pass 2 then sweeps along
       // this row (index = row), pass 3 down a column (index = column), forwards or backwards by
       // `propagation_forward`, patch-match style: each textured pixel tries the planes of those of its
       // neighbours that scored better than it at their own pixels (the best kMaxPlanesTried of them), through its own
@@ -379,7 +381,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         float& best = best_scores.at(row, col);
         // The sweeps skip what the scoring pass left unscored: flat windows.
         if (pass != 4 && std::isnan(best)) continue;
-        if (pass == 4 && (!load_window(col) || var / w->size < min_propagation_var)) continue;
+        if (pass == 4 && (!load_window(col) || var / w->size < min_search_var)) continue;
         Eigen::Vector3f n = next_normals.normal(row, col);
         if (n.squaredNorm() < 0.5f) n = fronto;
         const Eigen::Vector3f ray((col - cx) / fx, (row - cy) / fy, 1.0f);
@@ -479,7 +481,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         const Eigen::Vector3f fronto(0.0f, 0.0f, -1.0f);
         w = &coarse;
         strict = true;
-        const bool textured = load_window(col);
+        const bool textured = load_window(col) && var / w->size >= min_search_var;
         place_window(col, d, fronto);
         for (size_t k = 0; k < wide_depths.size(); ++k) scales[k] = wide_depths[k] / d;
         const int best = textured ? sweep(static_cast<int>(wide_depths.size())) : -1;
@@ -505,6 +507,9 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     wide_normals = NormalsFromDepth(out, reference.camera, 0.05, kRefinedNormalStride, options.num_threads);
     ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, 1); });
   }
+  normals = NormalMap();
+  wide_normals = NormalMap();
+  from_wide = Mask();
   if (options.propagation_iterations > 0) {
     next_normals = NormalsFromDepth(out, reference.camera, 0.05, kRefinedNormalStride, options.num_threads);
     best_scores = DepthMap(width, height, std::nanf(""));

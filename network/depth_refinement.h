@@ -42,12 +42,13 @@ struct DepthRefinementOptions {
   // best, where that beats its own plane's score and reaches min_ncc. A surface the network blurred into the
   // background behind it is then taken over from the pixels of it that the searches above did place. 0 = off.
   int propagation_iterations = 0;
-  // Pixels whose window's grey standard deviation is below this (8-bit levels) take no part in the propagation:
-  // their NCC is mostly noise, a few levels on a dark backdrop, and two sources then agree on a neighbour's
-  // plane by chance. On templeSparseRing 4 kept 97.3% of the fused points in its box against 97.0% with the
-  // flat windows' 2 above, for 0.5% fewer points inside it; the rendered scenes did not change (their windows
-  // have more texture).
-  double propagation_min_window_std = 4.0;
+  // The searches that look far from the network's depth, the wide one and the propagation, skip windows whose
+  // grey standard deviation is below this (8-bit levels): their NCC is mostly noise (a few levels on a dark
+  // backdrop), and two sources then agree on a far depth or a neighbour's plane by chance. On templeSparseRing
+  // 4 kept 97.3% of the fused points in its box against 97.0% with the flat windows' 2 above, for 0.5% fewer
+  // points inside it, and saved a tenth of the refinement's time; the rendered scenes did not change (their
+  // windows have more texture).
+  double search_min_window_std = 4.0;
   // LibTorch-free worker threads (-1 = all cores).
   int num_threads = -1;
 

@@ -204,7 +204,7 @@ TEST(DepthRefinement, RejectsOptionsOutsideTheirRanges) {
   check([](DepthRefinementOptions* o) { o->min_window_std = NAN; });
   check([](DepthRefinementOptions* o) { o->propagation_iterations = -1; });
   check([](DepthRefinementOptions* o) { o->propagation_iterations = 17; });
-  check([](DepthRefinementOptions* o) { o->propagation_min_window_std = -1.0; });
+  check([](DepthRefinementOptions* o) { o->search_min_window_std = -1.0; });
   DepthRefinementOptions ok;
   EXPECT_NO_THROW(ok.Check());
   // The wide search needs the reference's depth range.

@@ -655,11 +655,13 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
                 << FormatExact(r.wide_min_ncc) << " " << r.window_radius << " " << r.window_step << " "
                 << r.num_hypotheses << " " << FormatExact(r.relative_step) << " " << FormatExact(r.min_ncc) << " "
                 << FormatExact(r.min_window_std);
-    // Only when on, so that maps made before the propagation existed keep their keys.
-    if (options.refine_propagation > 0) {
-      network_key << " propagation " << options.refine_propagation << " "
-                  << FormatExact(r.propagation_min_window_std);
+    // The searches' texture bar changed what the wide search does: only keyed when there is a search, so that
+    // maps refined locally only keep their keys.
+    if (r.wide_hypotheses > 0 || options.refine_propagation > 0) {
+      network_key << " search_std " << FormatExact(r.search_min_window_std);
     }
+    // Only when on, so that maps made before the propagation existed keep their keys.
+    if (options.refine_propagation > 0) network_key << " propagation " << options.refine_propagation;
   }
   std::vector<std::string> raw_keys(views.size());
   for (const int v : keyed) {
