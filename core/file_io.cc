@@ -152,7 +152,20 @@ void WriteTextFileAtomic(const std::string& path, const std::string& contents) {
 
 namespace {
 
-// The journal: one "TMP\tTARGET" line per file, then "end".
+// The journal: one "TMP\tTARGET" line per file, then "end". A path under the journal's folder is written as
+// "./" and its path from there, so that a copied or moved folder finishes its own set, not the original's; other
+// paths (and every path of journals written before) as given.
+std::string JournalEntry(const std::string& path, const fs::path& folder) {
+  const fs::path relative = fs::path(path).lexically_relative(folder);
+  if (folder.empty() || relative.empty() || *relative.begin() == "..") return path;
+  return "./" + relative.string();
+}
+
+std::string FromJournalEntry(const std::string& entry, const fs::path& folder) {
+  if (entry.rfind("./", 0) != 0) return entry;
+  return (folder / entry.substr(2)).string();
+}
+
 std::vector<std::pair<std::string, std::string>> ReadJournal(const std::string& journal, bool* complete) {
   std::vector<std::pair<std::string, std::string>> renames;
   std::istringstream lines(ReadFile(journal));
@@ -165,7 +178,9 @@ std::vector<std::pair<std::string, std::string>> ReadJournal(const std::string& 
     }
     const size_t tab = line.find('\t');
     if (tab == std::string::npos) break;
-    renames.emplace_back(line.substr(0, tab), line.substr(tab + 1));
+    const fs::path folder = fs::path(journal).parent_path();
+    renames.emplace_back(FromJournalEntry(line.substr(0, tab), folder),
+                         FromJournalEntry(line.substr(tab + 1), folder));
   }
   return renames;
 }
@@ -191,7 +206,10 @@ void AtomicFileSet::Write(const std::string& path, const std::function<void(std:
 void AtomicFileSet::Commit() {
   MVS2_CHECK(!committed_, journal_ << ": the file set was committed already");
   std::ostringstream journal;
-  for (const auto& entry : files_) journal << entry.first << '\t' << entry.second << '\n';
+  const fs::path folder = fs::path(journal_).parent_path();
+  for (const auto& entry : files_) {
+    journal << JournalEntry(entry.first, folder) << '\t' << JournalEntry(entry.second, folder) << '\n';
+  }
   journal << "end\n";
   // Once the journal is on disk the new set is decided: a kill from here on is finished by RecoverFileSet.
   WriteTextFileAtomic(journal_, journal.str());
