@@ -23,6 +23,12 @@ QualityPreset GetQualityPreset(const std::string& name) {
   // plain min_num_pixels 2 raises recall more but puts only 94% of temple's points in its box, and thresholds of
   // 0.3 / 0.5 / 0.9 gave 95.5% / 96.4% / 97.6% there (docs/BENCHMARKS.md, "Quality").
   preset.fusion.two_view_min_confidence = 0.7f;
+  // Propagation sweeps of the refinement (1 / 2 / 4): F at 1% on the rendered scenes of the quality bench
+  // (objects_ring / blocks_hemi / terrain_fwd) 0.842 / 0.488 / 0.779 -> 0.897 / 0.531 / 0.854 (fast), 0.939 /
+  // 0.578 / 0.902 -> 0.974 / 0.799 / 0.948 (default), 0.956 / 0.718 / 0.914 -> 0.980 / 0.889 / 0.955 (high),
+  // temple 122 / 131 / 132 k -> 148 / 183 / 189 k points inside its box at 97.4-97.6%. One sweep at default
+  // gave blocks_hemi 0.740; a second one at fast brings it within 0.1 s per view of default; high's four were
+  // not compared with fewer (docs/BENCHMARKS.md, "Quality").
   if (name == "fast") {
     preset.max_image_size = 800;
     // 96 planes and the local refinement against two views (no wide search): on templeSparseRing 97.2% of the
