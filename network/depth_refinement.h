@@ -8,7 +8,9 @@
 // each source by that plane's homography, scores it by normalized cross-correlation (NCC), and moves to the best
 // depth with a parabola through its neighbours' scores. A pixel keeps the network's depth where the photos
 // cannot decide: a flat window (no texture), a best score below `min_ncc`, or a best at either end of the tried
-// range (the truth is further away than the pass looks, or nowhere).
+// range (the truth is further away than the pass looks, or nowhere). Where the local search fails, an optional
+// wide search sweeps the whole depth range; optional patch-match propagation then carries the planes found over
+// their neighbours (DepthRefinementOptions).
 #pragma once
 
 #include <cstddef>
@@ -37,10 +39,13 @@ struct DepthRefinementOptions {
   // the best; the pixel takes that depth when both scores reach wide_min_ncc. 0 = no wide search.
   int wide_hypotheses = 0;
   double wide_min_ncc = 0.6;
-  // Then this many rounds of patch-match propagation: every textured pixel tries the planes (depth and normal)
-  // of `kPropagationOffsets` neighbours, intersected with its own ray, and takes the one that both sources score
-  // best, where that beats its own plane's score and reaches min_ncc. A surface the network blurred into the
-  // background behind it is then taken over from the pixels of it that the searches above did place. 0 = off.
+  // Then this many sweeps of patch-match propagation, along the rows and down the columns in turn (right, down,
+  // left, up, ...): every pixel with a textured window (search_min_window_std) tries the planes (depth and
+  // normal) of those of its 8 neighbours (4 adjacent, 4 at 5 pixels) that scored better at their own pixels, the
+  // best 4 of them, each through its own ray, and takes the one that two sources score best, where that beats
+  // its own plane and reaches min_ncc. A surface the network blurred into the background behind it is then taken
+  // over from the pixels of it that the searches above did place. The result does not depend on num_threads.
+  // 0 = off.
   int propagation_iterations = 0;
   // The searches that look far from the network's depth, the wide one and the propagation, skip windows whose
   // grey standard deviation is below this (8-bit levels): their NCC is mostly noise (a few levels on a dark
