@@ -34,7 +34,7 @@ void DepthRefinementOptions::Check() const {
   MVS2_CHECK(std::isfinite(wide_min_ncc) && wide_min_ncc > -1.0 && wide_min_ncc < 1.0,
              "depth refinement: wide_min_ncc must be in (-1, 1), got " << wide_min_ncc);
   MVS2_CHECK(propagation_iterations >= 0 && propagation_iterations <= 16,
-             "depth refinement: propagation rounds must be in [0, 16], got " << propagation_iterations);
+             "depth refinement: propagation sweeps must be in [0, 16], got " << propagation_iterations);
   MVS2_CHECK(std::isfinite(search_min_window_std) && search_min_window_std >= 0.0,
              "depth refinement: search_min_window_std must not be negative, got " << search_min_window_std);
   MVS2_CHECK(std::isfinite(min_window_std) && min_window_std >= 0.0,
@@ -51,8 +51,8 @@ std::vector<float> GreyFromRgb(const unsigned char* rgb, int width, int height) 
 
 namespace {
 
-// The neighbours whose planes a pixel tries in a propagation round: the four next to it, and four further out
-// along the same axes, so that a surface crosses a gap of wrong pixels in a few rounds.
+// The neighbours whose planes a pixel tries in a propagation sweep: the four next to it, and four further out
+// along the same axes, so that a surface also crosses a gap of wrong pixels across the sweep's lines.
 constexpr std::array<std::array<int, 2>, 8> kPropagationOffsets = {
     {{-1, 0}, {1, 0}, {0, -1}, {0, 1}, {-5, 0}, {5, 0}, {0, -5}, {0, 5}}};
 
@@ -150,21 +150,24 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
   // the second pass gives their windows.
   Mask from_wide(width, height, 0);
   NormalMap wide_normals;
-  // The propagation's state: the planes of the round before (depth and normal) and each pixel's best score so
+  // The propagation's state: the planes of the sweep before (depth and normal) and each pixel's best score so
   // far (NaN = not scored yet; -2 = no plane of it was seen by two sources), and the planes it writes.
   DepthMap prev_depth;
   NormalMap prev_normals, next_normals;
   DepthMap best_scores, prev_scores;
   std::vector<size_t> line_propagated(std::max(width, height), 0);
   bool propagation_forward = true;
-  // pass 0: every pixel with depth; pass 1: a local search again for those of the wide search, now with the
-  // normal of their refined neighbourhood.
-  auto process_row = [&](size_t row_index, int pass) {
+  // The passes of process_row: every pixel with depth (row_index a row); a local search again for those of the
+  // wide search, now with the normal of their refined neighbourhood (a row); the propagation's scoring of every
+  // pixel's own plane (a row), and its sweeps along a row or down a column (row_index that column).
+  enum Pass { kSearch, kWideAgain, kScoreOwnPlanes, kSweepRow, kSweepColumn };
+  auto process_row = [&](size_t row_index, Pass pass) {
     int row = static_cast<int>(row_index);  // the propagation's column sweeps move it
     // pixels, refined, flat, low score, range edge, found by the wide search
     std::array<size_t, 6>& counts = row_stats[row];
     std::vector<float> ref_values(num_taps);
     std::vector<Eigen::Vector3f> tap_points(num_taps);
+    std::vector<float> tap_depths(num_taps);
     std::vector<float> ax(num_taps), ay(num_taps), az(num_taps);
     std::vector<float> sum(max_k), sum_sq(max_k), cross(max_k), us(max_k), vs(max_k), scales(max_k);
     std::vector<char> inside(max_k);
@@ -176,22 +179,32 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
 
     // The window's points on the plane through the point at depth d of pixel (row, col) with normal n (camera
     // frame, facing the camera); fronto-parallel where n is unknown or the plane is seen at a grazing angle.
+    // tap_points = the rays of the window's taps at pixel (row, col), at unit depth.
+    auto load_rays = [&](int col) {
+      for (int t = 0; t < w->size; ++t) {
+        tap_points[t] = Eigen::Vector3f((col + w->taps[t].x() - cx) / fx, (row + w->taps[t].y() - cy) / fy, 1.0f);
+      }
+    };
+    // depths[t * stride] = the depth along tap t's ray (tap_points, at unit depth) of the plane with normal n
+    // through the point at depth d whose product with n is nX; d at every tap (fronto-parallel) where the plane
+    // is seen at a grazing angle.
+    auto plane_tap_depths = [&](float d, const Eigen::Vector3f& n, float nX, float* depths, size_t stride) {
+      bool planar = true;
+      for (int t = 0; t < w->size && planar; ++t) {
+        const float denom = n.dot(tap_points[t]);
+        const float z = std::abs(denom) > 1e-6f ? nX / denom : -1.0f;
+        if (!(z > 0.5f * d && z < 2.0f * d)) planar = false;
+        depths[t * stride] = z;
+      }
+      if (planar) return;
+      for (int t = 0; t < w->size; ++t) depths[t * stride] = d;
+    };
     auto place_window = [&](int col, float d, Eigen::Vector3f n) {
       if (n.squaredNorm() < 0.5f) n = Eigen::Vector3f(0.0f, 0.0f, -1.0f);
       const Eigen::Vector3f X((col - cx) / fx * d, (row - cy) / fy * d, d);
-      const float nX = n.dot(X);
-      bool planar = true;
-      for (int t = 0; t < w->size && planar; ++t) {
-        const Eigen::Vector3f ray((col + w->taps[t].x() - cx) / fx, (row + w->taps[t].y() - cy) / fy, 1.0f);
-        const float denom = n.dot(ray);
-        const float z = std::abs(denom) > 1e-6f ? nX / denom : -1.0f;
-        if (!(z > 0.5f * d && z < 2.0f * d)) planar = false;
-        tap_points[t] = ray * z;
-      }
-      if (planar) return;
-      for (int t = 0; t < w->size; ++t) {
-        tap_points[t] = Eigen::Vector3f((col + w->taps[t].x() - cx) / fx * d, (row + w->taps[t].y() - cy) / fy * d, d);
-      }
+      load_rays(col);
+      plane_tap_depths(d, n, n.dot(X), tap_depths.data(), 1);
+      for (int t = 0; t < w->size; ++t) tap_points[t] = tap_points[t] * tap_depths[t];
     };
 
     // aggregated[0, n) for the window at tap_points scaled by scales[0, n) (the plane moved along the rays):
@@ -332,10 +345,10 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       return var / w->size >= min_var;
     };
 
-    if (pass >= 2) {
-      // The propagation. Pass 4 scores the own plane of every pixel whose window has the searches' texture
-      // (search_min_window_std; row by row); the others take no part. Pass 2 then sweeps along
-      // this row (index = row), pass 3 down a column (index = column), forwards or backwards by
+    if (pass == kScoreOwnPlanes || pass == kSweepRow || pass == kSweepColumn) {
+      // The propagation. kScoreOwnPlanes scores the own plane of every pixel whose window has the searches'
+      // texture (search_min_window_std; row by row); the others take no part. kSweepRow then sweeps along
+      // this row (index = row), kSweepColumn down a column (index = column), forwards or backwards by
       // `propagation_forward`, patch-match style: each textured pixel tries the planes of those of its
       // neighbours that scored better than it at their own pixels (the best kMaxPlanesTried of them), through its own
       // ray, and takes the best that both sources see. Neighbours on the sweep's own line are read as this sweep
@@ -344,31 +357,18 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       strict = true;
       w = &fine;
       const Eigen::Vector3f fronto(0.0f, 0.0f, -1.0f);
-      const bool along_row = pass != 3;
+      const bool along_row = pass != kSweepColumn;
       const int line = static_cast<int>(row_index);
       const int length = along_row ? width : height;
       std::array<float, kMaxPlanesTried> plane_depth{}, plane_rank{};
       std::array<Eigen::Vector3f, kMaxPlanesTried> plane_normal;
       // Scores planes [0, num_planes) at pixel (row, col) into aggregated[]; the best index, or -1.
       auto score_planes = [&](int col, const Eigen::Vector3f& ray, int num_planes) {
-        for (int t = 0; t < w->size; ++t) {
-          tap_points[t] = Eigen::Vector3f((col + w->taps[t].x() - cx) / fx, (row + w->taps[t].y() - cy) / fy, 1.0f);
-        }
-        // Every plane's depth at every tap, on the taps' rays at unit depth (fronto-parallel where the plane is
-        // seen at a grazing angle, as place_window does).
+        // Every plane's depth at every tap, on the taps' rays at unit depth.
+        load_rays(col);
         for (int k = 0; k < num_planes; ++k) {
-          const float zc = plane_depth[k];
-          const float nX = plane_normal[k].dot(ray) * zc;
-          bool planar = true;
-          for (int t = 0; t < w->size && planar; ++t) {
-            const float denom = plane_normal[k].dot(tap_points[t]);
-            const float z = std::abs(denom) > 1e-6f ? nX / denom : -1.0f;
-            if (!(z > 0.5f * zc && z < 2.0f * zc)) planar = false;
-            plane_scales[static_cast<size_t>(t) * num_planes + k] = z;
-          }
-          if (!planar) {
-            for (int t = 0; t < w->size; ++t) plane_scales[static_cast<size_t>(t) * num_planes + k] = zc;
-          }
+          plane_tap_depths(plane_depth[k], plane_normal[k], plane_normal[k].dot(ray) * plane_depth[k],
+                           plane_scales.data() + k, num_planes);
         }
         return sweep_planes(num_planes);
       };
@@ -380,12 +380,12 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         if (!(d > 0.0f) || row - R < 0 || col - R < 0 || row + R >= height || col + R >= width) continue;
         float& best = best_scores.at(row, col);
         // The sweeps skip what the scoring pass left unscored: flat windows.
-        if (pass != 4 && std::isnan(best)) continue;
-        if (pass == 4 && (!load_window(col) || var / w->size < min_search_var)) continue;
+        if (pass != kScoreOwnPlanes && std::isnan(best)) continue;
+        if (pass == kScoreOwnPlanes && (!load_window(col) || var / w->size < min_search_var)) continue;
         Eigen::Vector3f n = next_normals.normal(row, col);
         if (n.squaredNorm() < 0.5f) n = fronto;
         const Eigen::Vector3f ray((col - cx) / fx, (row - cy) / fy, 1.0f);
-        if (pass == 4) {
+        if (pass == kScoreOwnPlanes) {
           plane_depth[0] = d;
           plane_normal[0] = n;
           best = score_planes(col, ray, 1) < 0 ? -2.0f : aggregated[0];
@@ -444,7 +444,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       }
       return;
     }
-    if (pass == 1) {
+    if (pass == kWideAgain) {
       for (int col = 0; col < width; ++col) {
         if (from_wide.at(row, col) == 0) continue;
         strict = true;
@@ -501,11 +501,11 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       ++counts[status];
     }
   };
-  ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, 0); });
+  ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, kSearch); });
   if (wide) {
     // The second pass reads only the normals, computed before it starts, and writes only its own pixels.
     wide_normals = NormalsFromDepth(out, reference.camera, 0.05, kRefinedNormalStride, options.num_threads);
-    ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, 1); });
+    ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, kWideAgain); });
   }
   normals = NormalMap();
   wide_normals = NormalMap();
@@ -514,16 +514,16 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     next_normals = NormalsFromDepth(out, reference.camera, 0.05, kRefinedNormalStride, options.num_threads);
     best_scores = DepthMap(width, height, std::nanf(""));
     propagation_forward = true;
-    ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, 4); });
+    ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, kScoreOwnPlanes); });
     // Sweeps along rows and down columns in turn, forwards then backwards: right, down, left, up, ...
-    for (int round = 0; round < options.propagation_iterations; ++round) {
+    for (int sweep = 0; sweep < options.propagation_iterations; ++sweep) {
       prev_depth = out;
       prev_normals = next_normals;
       prev_scores = best_scores;
-      const bool along_rows = round % 2 == 0;
-      propagation_forward = (round / 2) % 2 == 0;
+      const bool along_rows = sweep % 2 == 0;
+      propagation_forward = (sweep / 2) % 2 == 0;
       ParallelFor(along_rows ? height : width, options.num_threads,
-                  [&](size_t line, int) { process_row(line, along_rows ? 2 : 3); });
+                  [&](size_t line, int) { process_row(line, along_rows ? kSweepRow : kSweepColumn); });
     }
   }
   if (stats != nullptr) {

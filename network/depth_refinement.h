@@ -77,7 +77,7 @@ struct DepthRefinementStats {
   size_t low_score = 0;    // kept: best score below min_ncc, or no source sees the window
   size_t range_edge = 0;   // kept: best at an end of the tried range
   size_t wide = 0;         // moved to the optimum of the wide search
-  size_t propagated = 0;   // took a neighbour's plane in the propagation (counted once per pixel and round)
+  size_t propagated = 0;   // took a neighbour's plane in the propagation (counted once per pixel and sweep)
   double seconds = 0.0;
 };
 

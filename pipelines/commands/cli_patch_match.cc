@@ -158,7 +158,7 @@ int RunPatchMatchStereoCommand(int argc, char** argv) {
     ("refine_wide", po::value(&options.refine_wide)->default_value(options.refine_wide),
      "the refinement's wide search where the photos do not confirm the network's depth: depths swept (0 = off)")
     ("refine_propagation", po::value(&options.refine_propagation)->default_value(options.refine_propagation),
-     "the refinement's patch-match propagation: rounds in which each pixel tries its neighbours' planes (0 = off)")
+     "the refinement's patch-match propagation: sweeps in which each pixel tries its neighbours' planes (0 = off)")
     ("mask_path", po::value(&options.mask_path),
      "masks MASK_PATH/NAME.png of the workspace images (zero = no depth), as --StereoFusion.mask_path")
     ("image_list", po::value(&options.image_list),

@@ -798,7 +798,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
         if (options.refine_wide > 0) *log << ", and " << refinement.wide << " by the wide search";
         if (options.refine_propagation > 0) {
           *log << ", then " << refinement.propagated << " to a neighbour's plane in " << options.refine_propagation
-               << " propagation rounds";
+               << " propagation sweeps";
         }
         *log << ", in " << Progress::FormatDuration(refinement.seconds) << std::endl;
       }

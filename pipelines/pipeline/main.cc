@@ -53,7 +53,7 @@ int main(int argc, char** argv) {
     ("num_views", po::value<int>(), "source views per reference image; 0 = the weights' group size minus one (the presets' choice)")
     ("refine_views", po::value<int>(), "photometric refinement of the network's depth at full resolution against this many neighbours; 0 = off (also the wide search)")
     ("refine_wide", po::value<int>(), "the refinement's wide search where the network's depth is not confirmed: depths swept; 0 = off")
-    ("refine_propagation", po::value<int>(), "the refinement's patch-match propagation: rounds in which each pixel tries its neighbours' planes; 0 = off")
+    ("refine_propagation", po::value<int>(), "the refinement's patch-match propagation: sweeps in which each pixel tries its neighbours' planes; 0 = off")
     ("min_num_pixels", po::value<int>(), "fusion: views that must agree on a point")
     ("weights", po::value(&options.weights), "network checkpoint (default: models/mvs2_default.pt, $MVS2_WEIGHTS)")
     ("device", po::value(&options.device)->default_value(options.device), "cpu | cuda")
