@@ -168,6 +168,7 @@ std::string FromJournalEntry(const std::string& entry, const fs::path& folder) {
 
 std::vector<std::pair<std::string, std::string>> ReadJournal(const std::string& journal, bool* complete) {
   std::vector<std::pair<std::string, std::string>> renames;
+  const fs::path folder = fs::path(journal).parent_path();
   std::istringstream lines(ReadFile(journal));
   std::string line;
   *complete = false;
@@ -178,7 +179,6 @@ std::vector<std::pair<std::string, std::string>> ReadJournal(const std::string& 
     }
     const size_t tab = line.find('\t');
     if (tab == std::string::npos) break;
-    const fs::path folder = fs::path(journal).parent_path();
     renames.emplace_back(FromJournalEntry(line.substr(0, tab), folder),
                          FromJournalEntry(line.substr(tab + 1), folder));
   }

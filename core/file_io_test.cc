@@ -220,26 +220,30 @@ TEST(AtomicFileSet, ACopiedFolderFinishesItsOwnInterruptedCommit) {
   // The journal names the files of its own folder from there: a copy of the folder (a workspace copied or moved
   // mid-commit) finishes the copy's set and leaves the original alone.
   test::TempDir dir;
-  CreateDirectories(dir / "ws");
-  WriteTextFileAtomic(dir / "ws/a", "new a");
-  WriteTextFileAtomic(dir / "ws/.b.tmp-1-1", "new b");
-  WriteTextFileAtomic(dir / "ws/.pair.commit", "./.a.tmp-1-0\t./a\n./.b.tmp-1-1\t./b\nend\n");
-  fs::copy(dir / "ws", dir / "copy", fs::copy_options::recursive);
-  EXPECT_TRUE(RecoverFileSet(dir / "copy/.pair.commit"));
-  EXPECT_EQ(ReadFile(dir / "copy/b"), "new b");
-  EXPECT_FALSE(fs::exists(dir / "ws/b"));
-  EXPECT_TRUE(fs::exists(dir / "ws/.b.tmp-1-1"));
+  const fs::path ws = dir / "ws", copy = dir / "copy";
+  CreateDirectories(ws);
+  WriteTextFileAtomic(ws / "a", "new a");
+  WriteTextFileAtomic(ws / ".b.tmp-1-1", "new b");
+  const std::string here = "./";  // the journal's own folder
+  WriteTextFileAtomic(ws / ".pair.commit", here + ".a.tmp-1-0\t" + here + "a\n" + here + ".b.tmp-1-1\t" + here +
+                                               "b\nend\n");
+  fs::copy(ws, copy, fs::copy_options::recursive);
+  EXPECT_TRUE(RecoverFileSet(copy / ".pair.commit"));
+  EXPECT_EQ(ReadFile(copy / "b"), "new b");
+  EXPECT_FALSE(fs::exists(ws / "b"));
+  EXPECT_TRUE(fs::exists(ws / ".b.tmp-1-1"));
 
   // What Commit writes: a rename that fails (the target is a folder with a file in it) leaves its journal.
-  CreateDirectories(dir / "ws2/b/full");
-  AtomicFileSet set(dir / "ws2/.pair.commit");
-  set.Write(dir / "ws2/a", [](std::ostream& out) { out << "new a"; });
-  set.Write(dir / "ws2/b", [](std::ostream& out) { out << "new b"; });
+  const fs::path other = dir / "other";
+  CreateDirectories(other / "b" / "full");
+  AtomicFileSet set(other / ".pair.commit");
+  set.Write(other / "a", [](std::ostream& out) { out << "new a"; });
+  set.Write(other / "b", [](std::ostream& out) { out << "new b"; });
   EXPECT_THROW(set.Commit(), Error);
-  const std::string journal = ReadFile(dir / "ws2/.pair.commit");
+  const std::string journal = ReadFile(other / ".pair.commit");
   EXPECT_EQ(journal.find(dir.path()), std::string::npos) << journal;
-  EXPECT_NE(journal.find("\t./a\n"), std::string::npos) << journal;
-  EXPECT_NE(journal.find("\t./b\n"), std::string::npos) << journal;
+  EXPECT_NE(journal.find("\t" + here + "a\n"), std::string::npos) << journal;
+  EXPECT_NE(journal.find("\t" + here + "b\n"), std::string::npos) << journal;
 }
 
 TEST(AtomicFileSet, StaleTemporariesOfDeadWritersAreRemoved) {
