@@ -33,6 +33,8 @@ void DepthRefinementOptions::Check() const {
              "depth refinement: the wide search's depths must be 0 (off) or in [3, 512], got " << wide_hypotheses);
   MVS2_CHECK(std::isfinite(wide_min_ncc) && wide_min_ncc > -1.0 && wide_min_ncc < 1.0,
              "depth refinement: wide_min_ncc must be in (-1, 1), got " << wide_min_ncc);
+  MVS2_CHECK(std::isfinite(wide_single_min_ncc) && wide_single_min_ncc > -1.0,
+             "depth refinement: wide_single_min_ncc must be above -1 (1 or more = off), got " << wide_single_min_ncc);
   MVS2_CHECK(propagation_iterations >= 0 && propagation_iterations <= 16,
              "depth refinement: propagation sweeps must be in [0, 16], got " << propagation_iterations);
   MVS2_CHECK(std::isfinite(search_min_window_std) && search_min_window_std >= 0.0,
@@ -144,6 +146,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     wide_depths[k] = static_cast<float>(1.0 / ((1.0 - a) / reference.depth_min + a / reference.depth_max));
   }
   const int max_k = std::max({K, options.wide_hypotheses, kMaxPlanesTried});
+  const bool single_source_wide = options.wide_single_min_ncc < 1.0;
 
   std::vector<std::array<size_t, 6>> row_stats(height, std::array<size_t, 6>{});
   // Pixels the wide search placed (their window was fronto-parallel), and the normals of the refined map that
@@ -354,7 +357,10 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       // ray, and takes the best that both sources see. Neighbours on the sweep's own line are read as this sweep
       // left them (the pixel before has just been updated, so a plane crosses the image in one sweep); the
       // others as the sweep before left them, which no other thread writes.
-      strict = true;
+      // Scored as the local search is (the mean of the better half of the sources that see the window), not as
+      // strictly as the wide search: a neighbour's plane is no long range in which one source finds a match
+      // somewhere, and parts of a surface that one of two sources cannot see (occluded in it) take it over too.
+      strict = false;
       w = &fine;
       const Eigen::Vector3f fronto(0.0f, 0.0f, -1.0f);
       const bool along_row = pass != kSweepColumn;
@@ -487,10 +493,30 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         const int best = textured ? sweep(static_cast<int>(wide_depths.size())) : -1;
         w = &fine;
         load_window(col);
-        const bool found = best >= 0 && aggregated[best] >= options.wide_min_ncc &&
-                           local_search(col, wide_depths[best], fronto, &refined, &score) == 0 &&
-                           score >= options.wide_min_ncc;
+        bool found = best >= 0 && aggregated[best] >= options.wide_min_ncc &&
+                     local_search(col, wide_depths[best], fronto, &refined, &score) == 0 &&
+                     score >= options.wide_min_ncc;
         strict = false;
+        if (!found && textured && single_source_wide) {
+          // No two sources agree: the depth of the best single-source score of the sweep (still in scores[],
+          // source by source), where it reaches wide_single_min_ncc and the local search around it confirms it
+          // as highly with the usual score.
+          const int n = static_cast<int>(wide_depths.size());
+          int single = -1;
+          float single_score = -2.0f;
+          for (int s = 0; s < num_sources; ++s) {
+            for (int k = 0; k < n; ++k) {
+              const float v = scores[static_cast<size_t>(s) * n + k];
+              if (v > single_score) {  // false for NaN (the source does not see the window)
+                single_score = v;
+                single = k;
+              }
+            }
+          }
+          found = single >= 0 && single_score >= options.wide_single_min_ncc &&
+                  local_search(col, wide_depths[single], fronto, &refined, &score) == 0 &&
+                  score >= options.wide_single_min_ncc;
+        }
         if (found) {
           out.at(row, col) = refined;
           from_wide.at(row, col) = 1;

@@ -39,11 +39,19 @@ struct DepthRefinementOptions {
   // the best; the pixel takes that depth when both scores reach wide_min_ncc. 0 = no wide search.
   int wide_hypotheses = 0;
   double wide_min_ncc = 0.6;
+  // Where no two sources agree in the wide search, one suffices at this higher score: the depth of the best
+  // single-source score of the sweep, where it reaches wide_single_min_ncc and the local search around it scores
+  // it as highly. A surface that one of two sources cannot see (occluded there, as the sides of objects seen from
+  // a wide baseline often are) then gets seeds for the propagation below. On the rendered blocks_hemi scene (12
+  // views 30-50 degrees apart) 0.8 took F at 1% from 0.828 to 0.851, and templeSparseRing kept 97.3% of its
+  // points in its box with 1.3 k more inside it (docs/BENCHMARKS.md, "Quality"). 1 or more = off.
+  double wide_single_min_ncc = 0.8;
   // Then this many sweeps of patch-match propagation, along the rows and down the columns in turn (right, down,
   // left, up, ...): every pixel with a textured window (search_min_window_std) tries the planes (depth and
   // normal) of those of its 8 neighbours (4 adjacent, 4 at 5 pixels) that scored better at their own pixels, the
-  // best 4 of them, each through its own ray, and takes the one that two sources score best, where that beats
-  // its own plane and reaches min_ncc. A surface the network blurred into the background behind it is then taken
+  // best 4 of them, each through its own ray, and takes the one that scores best (as the local search scores:
+  // the mean of the better half of the sources that see the window), where that beats its own plane and reaches
+  // min_ncc. A surface the network blurred into the background behind it is then taken
   // over from the pixels of it that the searches above did place. The result does not depend on num_threads.
   // 0 = off.
   int propagation_iterations = 0;

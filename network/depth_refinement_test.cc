@@ -1,8 +1,10 @@
 #include "network/depth_refinement.h"
 
 #include <cmath>
+#include <cstdint>
 #include <vector>
 
+#include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
 #include "core/error.h"
@@ -125,6 +127,42 @@ TEST(DepthRefinement, TheWideSearchFindsADepthFarFromTheStartAndTheLocalOneDoesN
   EXPECT_GT(stats.wide, stats.pixels / 2);
 }
 
+TEST(DepthRefinement, TheWideSearchTakesADepthThatOnlyOneSourceConfirms) {
+  // The second source cannot see the plane (its image flat, as where something else hides the surface in it):
+  // no two sources agree anywhere along the range, one does, highly.
+  Rendered r = RenderSlantedPlane(3);
+  std::fill(r.views[2].grey.begin(), r.views[2].grey.end(), 128.0f);
+  const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
+  const DepthMap start = Scaled(r.truth, 1.25f);
+  DepthRefinementOptions options;
+  options.num_threads = 2;
+  options.wide_hypotheses = 96;
+  options.wide_single_min_ncc = 1.0;  // off: two sources must agree
+  DepthRefinementStats two_stats;
+  const DepthMap two = RefineDepth(r.views[0], start, sources, options, &two_stats);
+  EXPECT_LT(FractionWithin(two, r.truth, 0.02, 5), 0.05);
+  EXPECT_EQ(two_stats.wide, 0u);
+
+  options.wide_single_min_ncc = DepthRefinementOptions().wide_single_min_ncc;
+  DepthRefinementStats stats;
+  const DepthMap one = RefineDepth(r.views[0], start, sources, options, &stats);
+  EXPECT_GT(FractionWithin(one, r.truth, 0.02, 5), 0.85);
+  EXPECT_GT(stats.wide, stats.pixels / 2);
+
+  // Not where the one source's best is weak: noise in place of the first source's image too.
+  Rendered noisy = RenderSlantedPlane(3);
+  std::fill(noisy.views[2].grey.begin(), noisy.views[2].grey.end(), 128.0f);
+  uint32_t state = 12345;
+  for (float& v : noisy.views[1].grey) {
+    state = state * 1664525u + 1013904223u;
+    v = static_cast<float>(state >> 24);
+  }
+  const std::vector<RefinementView> noisy_sources(noisy.views.begin() + 1, noisy.views.end());
+  DepthRefinementStats noisy_stats;
+  RefineDepth(noisy.views[0], start, noisy_sources, options, &noisy_stats);
+  EXPECT_LT(noisy_stats.wide, noisy_stats.pixels / 100);
+}
+
 TEST(DepthRefinement, PropagationCarriesAPlaneFromAPatchOfASurfaceToTheRestOfIt) {
   // The whole plane 25% too far (outside the local search's range, and no wide search), but for one small patch
   // at its true depth: as the network's depth where it blurs a surface into the background behind it.
@@ -161,6 +199,24 @@ TEST(DepthRefinement, PropagationCarriesAPlaneFromAPatchOfASurfaceToTheRestOfIt)
     options.num_threads = threads;
     EXPECT_EQ(RefineDepth(r.views[0], start, sources, options).data(), propagated.data()) << threads << " threads";
   }
+}
+
+TEST(DepthRefinement, PropagationNeedsOnlyOneSourceThatSeesTheSurface) {
+  // The second source looks the other way (no window falls inside its image): the first one alone scores the
+  // planes, as it does where one source's view of a surface is cut off by its frame.
+  Rendered r = RenderSlantedPlane(3);
+  const Eigen::Matrix3d turn(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitY()));
+  r.views[2].pose = Pose::FromRotation(turn * r.views[2].pose.R(), turn * r.views[2].pose.t);
+  const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
+  DepthMap start = Scaled(r.truth, 1.25f);
+  for (int row = 34; row < 40; ++row) {
+    for (int col = 46; col < 52; ++col) start.at(row, col) = r.truth.at(row, col);
+  }
+  DepthRefinementOptions options;
+  options.num_threads = 2;
+  options.propagation_iterations = 4;
+  const DepthMap propagated = RefineDepth(r.views[0], start, sources, options);
+  EXPECT_GT(FractionWithin(propagated, r.truth, 0.01, 5), 0.9);
 }
 
 TEST(DepthRefinement, PropagationMovesNothingWhereThePhotosCannotDecide) {

@@ -660,8 +660,13 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
     if (r.wide_hypotheses > 0 || options.refine_propagation > 0) {
       network_key << " search_std " << FormatExact(r.search_min_window_std);
     }
+    // The single-source wide search and the propagation's better-half score came later: keyed only where they
+    // act, so that maps refined without them keep their keys.
+    if (r.wide_hypotheses > 0) network_key << " wide_single " << FormatExact(r.wide_single_min_ncc);
     // Only when on, so that maps made before the propagation existed keep their keys.
-    if (options.refine_propagation > 0) network_key << " propagation " << options.refine_propagation;
+    if (options.refine_propagation > 0) {
+      network_key << " propagation " << options.refine_propagation << " better_half";
+    }
   }
   std::vector<std::string> raw_keys(views.size());
   for (const int v : keyed) {
