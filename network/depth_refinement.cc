@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <chrono>
+#include <cstdint>
 #include <cmath>
 #include <functional>
 #include <type_traits>
@@ -65,6 +66,7 @@ constexpr float kSamePlaneCos = 0.995f;
 // Planes a pixel tries per sweep, at most: those of the neighbours that scored best at their own pixels. On the
 // rendered scenes and templeSparseRing 4 scored as all 8 (docs/BENCHMARKS.md, "Quality"), in less time.
 constexpr int kMaxPlanesTried = 4;
+constexpr uint8_t kNeverScored = 0xff;
 
 struct SourceGeometry {
   Eigen::Matrix3f M;  // K_s R_rs: reference-camera point to (unnormalized) source pixel
@@ -158,8 +160,16 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
   DepthMap prev_depth;
   NormalMap prev_normals, next_normals;
   DepthMap best_scores, prev_scores;
+  // When each pixel's plane was last written (0 = before the sweeps, s + 1 = in sweep s), and for each pixel and
+  // neighbour offset the stamp of the neighbour's plane that the pixel last scored (kNeverScored: none). The
+  // score of a neighbour's plane at a pixel depends on nothing else, and a pixel's best score only rises, so a
+  // plane scored there before and not taken would not be taken now: it is ranked among the candidates as before
+  // but not scored again. The maps are the same as when every candidate is scored, in less time.
+  std::vector<uint8_t> plane_stamps, prev_stamps;
+  std::vector<std::array<uint8_t, kPropagationOffsets.size()>> scored_stamps;
   std::vector<size_t> line_propagated(std::max(width, height), 0);
   bool propagation_forward = true;
+  int current_sweep = 0;
   // The passes of process_row: every pixel with depth (row_index a row); a local search again for those of the
   // wide search, now with the normal of their refined neighbourhood (a row); the propagation's scoring of every
   // pixel's own plane (a row), and its sweeps along a row or down a column (row_index that column).
@@ -172,8 +182,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     std::vector<Eigen::Vector3f> tap_points(num_taps);
     std::vector<float> tap_depths(num_taps);
     std::vector<float> ax(num_taps), ay(num_taps), az(num_taps);
-    std::vector<float> sum(max_k), sum_sq(max_k), cross(max_k), us(max_k), vs(max_k), scales(max_k);
-    std::vector<char> inside(max_k);
+    std::vector<float> us(num_taps), vs(num_taps), scales(max_k);
     std::vector<float> plane_scales(static_cast<size_t>(num_taps) * kMaxPlanesTried);
     std::vector<float> scores(static_cast<size_t>(num_sources) * max_k), aggregated(max_k), valid_scores;
     float var = 0.0f;
@@ -188,36 +197,35 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         tap_points[t] = Eigen::Vector3f((col + w->taps[t].x() - cx) / fx, (row + w->taps[t].y() - cy) / fy, 1.0f);
       }
     };
-    // depths[t * stride] = the depth along tap t's ray (tap_points, at unit depth) of the plane with normal n
+    // depths[t] = the depth along tap t's ray (tap_points, at unit depth) of the plane with normal n
     // through the point at depth d whose product with n is nX; d at every tap (fronto-parallel) where the plane
     // is seen at a grazing angle.
-    auto plane_tap_depths = [&](float d, const Eigen::Vector3f& n, float nX, float* depths, size_t stride) {
+    auto plane_tap_depths = [&](float d, const Eigen::Vector3f& n, float nX, float* depths) {
       bool planar = true;
       for (int t = 0; t < w->size && planar; ++t) {
         const float denom = n.dot(tap_points[t]);
         const float z = std::abs(denom) > 1e-6f ? nX / denom : -1.0f;
         if (!(z > 0.5f * d && z < 2.0f * d)) planar = false;
-        depths[t * stride] = z;
+        depths[t] = z;
       }
       if (planar) return;
-      for (int t = 0; t < w->size; ++t) depths[t * stride] = d;
+      for (int t = 0; t < w->size; ++t) depths[t] = d;
     };
     auto place_window = [&](int col, float d, Eigen::Vector3f n) {
       if (n.squaredNorm() < 0.5f) n = Eigen::Vector3f(0.0f, 0.0f, -1.0f);
       const Eigen::Vector3f X((col - cx) / fx * d, (row - cy) / fy * d, d);
       load_rays(col);
-      plane_tap_depths(d, n, n.dot(X), tap_depths.data(), 1);
+      plane_tap_depths(d, n, n.dot(X), tap_depths.data());
       for (int t = 0; t < w->size; ++t) tap_points[t] = tap_points[t] * tap_depths[t];
     };
 
     // aggregated[0, n) for the window at tap_points scaled by scales[0, n) (the plane moved along the rays):
     // the mean of the better half of the sources that see the whole window; -2 where none does. Returns the
     // best index, -1 when no source sees the window at any scale.
-    // With per_tap (the propagation's planes), plane k's tap t is scaled by plane_scales[t * n + k] instead:
+    // With per_tap (the propagation's planes), plane k's tap t is scaled by plane_scales[k * num_taps + t] instead:
     // tap_points are then the taps' rays at unit depth and each plane gives every tap its own depth.
     auto sweep_impl = [&](int n, auto per_tap) {
       constexpr bool kPerTap = decltype(per_tap)::value;
-      auto scale = [&](int t, int k) { return kPerTap ? plane_scales[static_cast<size_t>(t) * n + k] : scales[k]; };
       for (int s = 0; s < num_sources; ++s) {
         const SourceGeometry& g = geometry[s];
         for (int t = 0; t < w->size; ++t) {
@@ -228,49 +236,43 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         }
         const float bx = g.b.x(), by = g.b.y(), bz = g.b.z();
         const float max_u = g.width - 1.0f, max_v = g.height - 1.0f;
-        // The window's image in the source is the plane's homography of it: inside the image where its four
-        // corners are, with positive depth there (then the depth is positive across it).
-        bool any_inside = false;
+        // Plane by plane: the window's image in the source is the plane's homography of it, inside the image where
+        // its four corners are, with positive depth there (then the depth is positive across it); then every tap's
+        // projection at once (the compiler vectorizes it), and the bilinear samples' sums, in registers.
         for (int k = 0; k < n; ++k) {
-          inside[k] = 1;
+          const float* tap_scales = kPerTap ? plane_scales.data() + static_cast<size_t>(k) * num_taps : nullptr;
+          auto scale = [&](int t) { return kPerTap ? tap_scales[t] : scales[k]; };
+          bool inside = true;
           for (const int t : w->corners) {
             // 0 <= u <= max_u with u = x / z, z > 0, without the divisions.
-            const float z = scale(t, k) * az[t] + bz;
-            const float x = scale(t, k) * ax[t] + bx, y = scale(t, k) * ay[t] + by;
-            if (!(z > 0.0f && x >= 0.0f && y >= 0.0f && x <= max_u * z && y <= max_v * z)) inside[k] = 0;
+            const float z = scale(t) * az[t] + bz;
+            const float x = scale(t) * ax[t] + bx, y = scale(t) * ay[t] + by;
+            if (!(z > 0.0f && x >= 0.0f && y >= 0.0f && x <= max_u * z && y <= max_v * z)) inside = false;
           }
-          any_inside = any_inside || inside[k];
-          sum[k] = sum_sq[k] = cross[k] = 0.0f;
-        }
-        // Tap by tap, every depth at once: independent sums, and projections the compiler can vectorize.
-        for (int t = 0; any_inside && t < w->size; ++t) {
-          const float reference_value = ref_values[t];
-          for (int k = 0; k < n; ++k) {
-            const float sk = scale(t, k);
-            const float inv_z = 1.0f / (sk * az[t] + bz);
-            us[k] = std::max(0.0f, std::min(max_u, (sk * ax[t] + bx) * inv_z));
-            vs[k] = std::max(0.0f, std::min(max_v, (sk * ay[t] + by) * inv_z));
+          float& score = scores[static_cast<size_t>(s) * n + k];
+          score = std::nanf("");
+          if (!inside) continue;
+          for (int t = 0; t < w->size; ++t) {
+            const float st = scale(t);
+            const float inv_z = 1.0f / (st * az[t] + bz);
+            us[t] = std::max(0.0f, std::min(max_u, (st * ax[t] + bx) * inv_z));
+            vs[t] = std::max(0.0f, std::min(max_v, (st * ay[t] + by) * inv_z));
           }
-          for (int k = 0; k < n; ++k) {
-            const int x0 = std::min(static_cast<int>(us[k]), g.width - 2);
-            const int y0 = std::min(static_cast<int>(vs[k]), g.height - 2);
-            const float wx = us[k] - x0, wy = vs[k] - y0;
+          float sum = 0.0f, sum_sq = 0.0f, cross = 0.0f;
+          for (int t = 0; t < w->size; ++t) {
+            const int x0 = std::min(static_cast<int>(us[t]), g.width - 2);
+            const int y0 = std::min(static_cast<int>(vs[t]), g.height - 2);
+            const float wx = us[t] - x0, wy = vs[t] - y0;
             const float* q = g.grey + static_cast<size_t>(y0) * g.width + x0;
             const float top = q[0] + wx * (q[1] - q[0]);
             const float bottom = q[g.width] + wx * (q[g.width + 1] - q[g.width]);
             const float value = top + wy * (bottom - top);
-            sum[k] += value;
-            sum_sq[k] += value * value;
-            cross[k] += reference_value * value;  // ref_values are centred, so this is the covariance's sum
+            sum += value;
+            sum_sq += value * value;
+            cross += ref_values[t] * value;  // ref_values are centred, so this is the covariance's sum
           }
-        }
-        for (int k = 0; k < n; ++k) {
-          float score = std::nanf("");
-          if (inside[k]) {
-            const float src_var = sum_sq[k] - sum[k] * sum[k] / w->size;
-            score = src_var > 1e-3f ? cross[k] / std::sqrt(var * src_var) : 0.0f;
-          }
-          scores[static_cast<size_t>(s) * n + k] = score;
+          const float src_var = sum_sq - sum * sum / w->size;
+          score = src_var > 1e-3f ? cross / std::sqrt(var * src_var) : 0.0f;
         }
       }
       // The wide search (strict) needs two sources to agree: one source alone finds a match somewhere along a
@@ -334,17 +336,19 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
 
     // The reference window at (row, col), centred; false where it is flat.
     auto load_window = [&](int col) {
+      // Sums in locals: `var` is captured by reference, and the compiler keeps it in memory.
       float mean = 0.0f;
       for (int t = 0; t < w->size; ++t) {
         ref_values[t] = reference.grey[static_cast<size_t>(row + w->taps[t].y()) * width + col + w->taps[t].x()];
         mean += ref_values[t];
       }
       mean /= w->size;
-      var = 0.0f;
+      float sum_sq = 0.0f;
       for (int t = 0; t < w->size; ++t) {
         ref_values[t] -= mean;
-        var += ref_values[t] * ref_values[t];
+        sum_sq += ref_values[t] * ref_values[t];
       }
+      var = sum_sq;
       return var / w->size >= min_var;
     };
 
@@ -368,13 +372,15 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       const int length = along_row ? width : height;
       std::array<float, kMaxPlanesTried> plane_depth{}, plane_rank{};
       std::array<Eigen::Vector3f, kMaxPlanesTried> plane_normal;
+      std::array<int, kMaxPlanesTried> plane_offset{};
+      std::array<uint8_t, kMaxPlanesTried> plane_stamp{};
       // Scores planes [0, num_planes) at pixel (row, col) into aggregated[]; the best index, or -1.
       auto score_planes = [&](int col, const Eigen::Vector3f& ray, int num_planes) {
         // Every plane's depth at every tap, on the taps' rays at unit depth.
         load_rays(col);
         for (int k = 0; k < num_planes; ++k) {
           plane_tap_depths(plane_depth[k], plane_normal[k], plane_normal[k].dot(ray) * plane_depth[k],
-                           plane_scales.data() + k, num_planes);
+                           plane_scales.data() + static_cast<size_t>(k) * num_taps);
         }
         return sweep_planes(num_planes);
       };
@@ -398,7 +404,9 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
           continue;
         }
         int num_planes = 0;
-        for (const auto& offset : kPropagationOffsets) {
+        const size_t pixel = static_cast<size_t>(row) * width + col;
+        for (size_t j = 0; j < kPropagationOffsets.size(); ++j) {
+          const auto& offset = kPropagationOffsets[j];
           const int r = row + offset[1], c = col + offset[0];
           if (r < 0 || c < 0 || r >= height || c >= width) continue;
           const bool on_line = along_row ? r == row : c == col;
@@ -426,12 +434,29 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
             plane_depth[k] = plane_depth[k - 1];
             plane_normal[k] = plane_normal[k - 1];
             plane_rank[k] = plane_rank[k - 1];
+            plane_offset[k] = plane_offset[k - 1];
+            plane_stamp[k] = plane_stamp[k - 1];
           }
           plane_depth[k] = z;
           plane_normal[k] = nn;
           plane_rank[k] = rank;
+          plane_offset[k] = static_cast<int>(j);
+          plane_stamp[k] = on_line ? plane_stamps[static_cast<size_t>(r) * width + c]
+                                   : prev_stamps[static_cast<size_t>(r) * width + c];
           num_planes = std::min(num_planes + 1, kMaxPlanesTried);
         }
+        // The candidates this pixel has scored before (the same neighbour, its plane unchanged) are not scored
+        // again: they were not taken then, and would not be now.
+        std::array<uint8_t, kPropagationOffsets.size()>& scored = scored_stamps[pixel];
+        int num_new = 0;
+        for (int k = 0; k < num_planes; ++k) {
+          if (scored[plane_offset[k]] == plane_stamp[k]) continue;
+          scored[plane_offset[k]] = plane_stamp[k];
+          plane_depth[num_new] = plane_depth[k];
+          plane_normal[num_new] = plane_normal[k];
+          ++num_new;
+        }
+        num_planes = num_new;
         if (num_planes == 0) continue;
         load_window(col);
         if (score_planes(col, ray, num_planes) < 0) continue;
@@ -445,6 +470,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         if (chosen >= 0) {
           out.at(row, col) = plane_depth[chosen];
           next_normals.set_normal(row, col, plane_normal[chosen]);
+          plane_stamps[pixel] = static_cast<uint8_t>(current_sweep + 1);
           ++line_propagated[line];
         }
       }
@@ -539,6 +565,10 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
   if (options.propagation_iterations > 0) {
     next_normals = NormalsFromDepth(out, reference.camera, 0.05, kRefinedNormalStride, options.num_threads);
     best_scores = DepthMap(width, height, std::nanf(""));
+    plane_stamps.assign(static_cast<size_t>(width) * height, 0);
+    std::array<uint8_t, kPropagationOffsets.size()> never;
+    never.fill(kNeverScored);
+    scored_stamps.assign(static_cast<size_t>(width) * height, never);
     propagation_forward = true;
     ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, kScoreOwnPlanes); });
     // Sweeps along rows and down columns in turn, forwards then backwards: right, down, left, up, ...
@@ -546,6 +576,8 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       prev_depth = out;
       prev_normals = next_normals;
       prev_scores = best_scores;
+      prev_stamps = plane_stamps;
+      current_sweep = sweep;
       const bool along_rows = sweep % 2 == 0;
       propagation_forward = (sweep / 2) % 2 == 0;
       ParallelFor(along_rows ? height : width, options.num_threads,
