@@ -95,11 +95,12 @@ double NetworkBytes(const SceneSize& s) {
   // The cost volume of one reference at 1/4 resolution: 8 feature channels of float on every plane, for the
   // group's warped features, the variance accumulators and the U-Net's first scale (6 such volumes), then the
   // refinement at full resolution (the grey images of its neighbours and its hypotheses' maps, and the
-  // propagation's: the planes of the sweep before and its scores, 9 floats a pixel).
+  // propagation's: the planes of the sweep before and its scores, 9 floats a pixel, and the stamps of the planes
+  // each pixel scored, 10 bytes).
   const double volume = s.pixels / 16.0 * std::max(s.num_depths, 1) * 8.0 * 4.0 * 6.0;
   const double refine =
       s.refine_views > 0 ? s.pixels * 4.0 * (2.0 * s.refine_views + 2.0 + std::min(s.refine_wide, 16) + 8.0 +
-                                            (s.refine_propagation > 0 ? 9.0 : 0.0))
+                                            (s.refine_propagation > 0 ? 9.0 + 2.5 : 0.0))
                          : 0.0;
   const double network = volume + refine + s.pixels * 3.0 * (std::max(s.num_views, 2) + 1.0) * 4.0;
   return s.network_budget_gb > 0 ? std::min(network, s.network_budget_gb * kGb) : network;
