@@ -29,6 +29,7 @@
 #include "core/startup.h"
 #include "bench/bench_docs.h"
 #include "network/device.h"
+#include "network/large_block_allocator.h"
 #include "network/model.h"
 #include "network/checkpoint.h"
 #include "network/scene_inference.h"
@@ -220,7 +221,7 @@ int RunScene(const BenchOptions& options) {
 int RunAll(const BenchOptions& options, const std::string& self) {
   const NetworkOptions defaults;
   std::printf("Default preset (network/network_options.h): F = %d matching channels, U-Net %d-%d-%d-%d, "
-              "%d SPN iterations, guided upsampling %s; device %s; malloc as InitProcess() sets it; time per reference view = forward "
+              "%d SPN iterations, guided upsampling %s; device %s; malloc as InitProcess() sets it, LibTorch's large blocks in a region of their own; time per reference view = forward "
               "time / N.\n\n",
               defaults.feature_channels, defaults.regularizer_channels, 2 * defaults.regularizer_channels,
               4 * defaults.regularizer_channels, 8 * defaults.regularizer_channels, defaults.spn_iterations,
@@ -271,6 +272,7 @@ int RunAll(const BenchOptions& options, const std::string& self) {
 
 int main(int argc, char** argv) {
   mvs2::InitProcess();
+  mvs2::network::UseLargeBlockAllocator();  // as the network's executables have it
   try {
     std::string self;
     const BenchOptions options = Parse(argc, argv, &self);

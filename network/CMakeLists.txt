@@ -12,6 +12,7 @@ mvs2_library(mvs2_network
     device.cc
     feature_net.cc
     homography.cc
+    large_block_allocator.cc
     layers.cc
     loss_options.cc
     losses.cc
@@ -40,6 +41,7 @@ if(MVS2_BUILD_TESTS)
       depth_refinement_test.cc
       device_test.cc
       homography_test.cc
+      large_block_allocator_test.cc
       losses_test.cc
       model_test.cc
       network_options_test.cc

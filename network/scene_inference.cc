@@ -14,6 +14,7 @@
 #include "network/checkpoint.h"
 #include "network/consistency.h"
 #include "network/device.h"
+#include "network/large_block_allocator.h"
 #include "network/model.h"
 #include "network/tensor_convert.h"
 
@@ -146,6 +147,7 @@ struct SceneInference::Impl {
 };
 
 SceneInference::SceneInference(const SceneInferenceOptions& options) : impl_(new Impl) {
+  UseLargeBlockAllocator();
   options.Check();
   impl_->options = options;
   impl_->device = ResolveDevice(options.device);

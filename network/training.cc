@@ -18,6 +18,7 @@
 #include "core/file_io.h"
 #include "network/checkpoint.h"
 #include "network/device.h"
+#include "network/large_block_allocator.h"
 #include "network/model.h"
 #include "network/losses.h"
 #include "network/tensor_convert.h"
@@ -297,7 +298,10 @@ struct Trainer::Impl {
 
 Trainer::Trainer() : impl_(new Impl) {}
 
-Trainer::Trainer(const TrainerOptions& options) : impl_(new Impl) { impl_->Build(options); }
+Trainer::Trainer(const TrainerOptions& options) : impl_(new Impl) {
+  UseLargeBlockAllocator();
+  impl_->Build(options);
+}
 
 Trainer::~Trainer() = default;
 

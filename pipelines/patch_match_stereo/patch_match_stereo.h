@@ -76,8 +76,11 @@ struct ColmapPatchMatchOptions {
   std::vector<std::string> ignored;
 };
 
-// Memory budget without --memory_budget_gb and --PatchMatchStereo.cache_size.
-constexpr double kDefaultMemoryBudgetGb = 4.0;
+// Memory budget without --memory_budget_gb and --PatchMatchStereo.cache_size. At 1600x1200 (8 views, default
+// preset) 2.5 warps 12 planes at once and the whole process peaked at 2.7 GiB resident, against 24 planes and
+// 3.3-3.7 GiB with the 4 GB budget it replaced, in the same time (docs/BENCHMARKS.md, "Quality"); 640x480 and
+// 800x600 views warp all their planes at once either way.
+constexpr double kDefaultMemoryBudgetGb = 2.5;
 
 struct PatchMatchStereoOptions {
   std::string workspace_path;

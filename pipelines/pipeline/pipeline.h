@@ -44,8 +44,9 @@ struct PipelineOptions {
   std::string device = "cpu";
   // Self-supervised fine-tuning steps on the scene before predicting (0 = none).
   int adapt_iters = 0;
-  // Memory budget of the network in GB (feature cache, chunked cost volumes).
-  double memory_budget_gb = 4.0;
+  // Memory budget of the network in GB (feature cache, chunked cost volumes); mvs2 patch_match_stereo's default
+  // (kDefaultMemoryBudgetGb, where the measurements behind it are).
+  double memory_budget_gb = 2.5;
   // The memory the depth and fusion stages may use, in GB; unset = MemAvailable (or the cgroup's limit, when
   // tighter). The local executor estimates each stage's need against it and, when the scene does not fit, runs
   // depth in chunks of references and fusion in tiles, in this process (docs/PIPELINE.md, "Memory").
