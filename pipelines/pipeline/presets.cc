@@ -31,14 +31,18 @@ QualityPreset GetQualityPreset(const std::string& name) {
   // not compared with fewer (docs/BENCHMARKS.md, "Quality").
   if (name == "fast") {
     preset.max_image_size = 800;
-    // 96 planes and the local refinement against two views (no wide search): on templeSparseRing 97.2% of the
-    // points in its box (110.7 k inside) against 96.1% (100.3 k) with 64 planes and one view, dino 172.7 k
-    // inside against 133.9 k, for about 0.1 s more per 640x480 view (docs/BENCHMARKS.md, "Quality"); 64 planes
-    // saved only 0.04 s per view once the U-Net's transposed convs ran through oneDNN.
+    // 96 planes and the local refinement against two views (then without a wide search): on templeSparseRing
+    // 97.2% of the points in its box (110.7 k inside) against 96.1% (100.3 k) with 64 planes and one view, dino
+    // 172.7 k inside against 133.9 k, for about 0.1 s more per 640x480 view (docs/BENCHMARKS.md, "Quality"); 64
+    // planes saved only 0.04 s per view once the U-Net's transposed convs ran through oneDNN.
     preset.num_depths = 96;
     preset.num_views = 0;
     preset.refine_views = 2;
-    preset.refine_wide = 0;
+    // A wide search of 16 depths (none before 2026-12-22): with the propagation's single sweep F at 1% on the
+    // rendered scenes 0.906 / 0.536 / 0.854 -> 0.952 / 0.623 / 0.925, templeSparseRing 149.7 k -> 159.2 k points
+    // inside its box (97.6% -> 97.2%), for 0.06 s more per view there; 32 depths gave 0.975 / 0.737 / 0.937 for
+    // 0.04 s more again, within 0.06 s per view of default (docs/BENCHMARKS.md, "Quality").
+    preset.refine_wide = 16;
     preset.refine_propagation = 1;
     preset.fusion.min_num_pixels = 3;
   } else if (name == "default") {
