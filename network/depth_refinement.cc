@@ -516,31 +516,31 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         const bool textured = load_window(col) && var / w->size >= min_search_var;
         place_window(col, d, fronto);
         for (size_t k = 0; k < wide_depths.size(); ++k) scales[k] = wide_depths[k] / d;
-        const int best = textured ? sweep(static_cast<int>(wide_depths.size())) : -1;
+        const int n = static_cast<int>(wide_depths.size());
+        const int best = textured ? sweep(n) : -1;
+        // Where no two sources agree, the depth of the best single-source score of the sweep (scores[] holds
+        // them source by source until the local searches below overwrite it).
+        int single = -1;
+        float single_score = -2.0f;
+        for (int s = 0; best >= 0 && single_source_wide && s < num_sources; ++s) {
+          for (int k = 0; k < n; ++k) {
+            const float v = scores[static_cast<size_t>(s) * n + k];
+            if (v > single_score) {  // false for NaN (the source does not see the window)
+              single_score = v;
+              single = k;
+            }
+          }
+        }
         w = &fine;
         load_window(col);
         bool found = best >= 0 && aggregated[best] >= options.wide_min_ncc &&
                      local_search(col, wide_depths[best], fronto, &refined, &score) == 0 &&
                      score >= options.wide_min_ncc;
         strict = false;
-        if (!found && textured && single_source_wide) {
-          // No two sources agree: the depth of the best single-source score of the sweep (still in scores[],
-          // source by source), where it reaches wide_single_min_ncc and the local search around it confirms it
-          // as highly with the usual score.
-          const int n = static_cast<int>(wide_depths.size());
-          int single = -1;
-          float single_score = -2.0f;
-          for (int s = 0; s < num_sources; ++s) {
-            for (int k = 0; k < n; ++k) {
-              const float v = scores[static_cast<size_t>(s) * n + k];
-              if (v > single_score) {  // false for NaN (the source does not see the window)
-                single_score = v;
-                single = k;
-              }
-            }
-          }
-          found = single >= 0 && single_score >= options.wide_single_min_ncc &&
-                  local_search(col, wide_depths[single], fronto, &refined, &score) == 0 &&
+        // Then one source suffices at the higher score, where the local search around its depth (scored as
+        // usual) confirms it as highly.
+        if (!found && single >= 0 && single_score >= options.wide_single_min_ncc) {
+          found = local_search(col, wide_depths[single], fronto, &refined, &score) == 0 &&
                   score >= options.wide_single_min_ncc;
         }
         if (found) {
