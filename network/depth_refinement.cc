@@ -10,6 +10,9 @@
 #include <vector>
 
 #include <Eigen/Core>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "core/depth_geometry.h"
 #include "core/error.h"
@@ -67,6 +70,82 @@ constexpr float kSamePlaneCos = 0.995f;
 // rendered scenes and templeSparseRing 4 scored as all 8 (docs/BENCHMARKS.md, "Quality"), in less time.
 constexpr int kMaxPlanesTried = 4;
 constexpr uint8_t kNeverScored = 0xff;
+
+struct SampleSums {
+  float sum = 0.0f, sum_sq = 0.0f, cross = 0.0f;
+};
+
+// The bilinear sample of one tap: `grey` at (u, v), both in [0, size - 1].
+inline float Sample(const float* grey, int width, float u, float v, float max_x0, float max_y0) {
+  // min before the truncation, as _mm_min_ps and _mm_cvttps_epi32 do it below (the same for u, v >= 0).
+  const int x0 = static_cast<int>(u < max_x0 ? u : max_x0), y0 = static_cast<int>(v < max_y0 ? v : max_y0);
+  const float wx = u - static_cast<float>(x0), wy = v - static_cast<float>(y0);
+  const float* q = grey + static_cast<size_t>(y0) * width + x0;
+  const float top = q[0] + wx * (q[1] - q[0]);
+  const float bottom = q[width] + wx * (q[width + 1] - q[width]);
+  return top + wy * (bottom - top);
+}
+
+// Over the taps t < n of a window: the sums of the samples v_t of `grey` at (us[t], vs[t]), of their squares and
+// of ref[t] * v_t. Four taps at a time (tap t in partial sum t % 4, those partial sums added pairwise, then the
+// last n % 4 taps one by one): SSE2 on x86-64, and the same operations in the same order one lane at a time
+// elsewhere. The bilinear samples are independent loads; one tap at a time they left most of the loop's time to
+// the address and weight arithmetic around them.
+SampleSums SumSamples(const float* grey, int width, int height, const float* us, const float* vs, const float* ref,
+                      int n) {
+  const float max_x0 = static_cast<float>(width - 2), max_y0 = static_cast<float>(height - 2);
+  float sum[4] = {0.0f, 0.0f, 0.0f, 0.0f}, sum_sq[4] = {0.0f, 0.0f, 0.0f, 0.0f}, cross[4] = {0.0f, 0.0f, 0.0f, 0.0f};
+  int t = 0;
+#if defined(__SSE2__)
+  const __m128 max_x = _mm_set1_ps(max_x0), max_y = _mm_set1_ps(max_y0);
+  __m128 s = _mm_setzero_ps(), ss = _mm_setzero_ps(), c = _mm_setzero_ps();
+  alignas(16) int32_t xi[4], yi[4];
+  for (; t + 4 <= n; t += 4) {
+    const __m128 u = _mm_loadu_ps(us + t), v = _mm_loadu_ps(vs + t);
+    const __m128i x0 = _mm_cvttps_epi32(_mm_min_ps(u, max_x)), y0 = _mm_cvttps_epi32(_mm_min_ps(v, max_y));
+    const __m128 wx = _mm_sub_ps(u, _mm_cvtepi32_ps(x0)), wy = _mm_sub_ps(v, _mm_cvtepi32_ps(y0));
+    _mm_store_si128(reinterpret_cast<__m128i*>(xi), x0);
+    _mm_store_si128(reinterpret_cast<__m128i*>(yi), y0);
+    const float* q0 = grey + static_cast<size_t>(yi[0]) * width + xi[0];
+    const float* q1 = grey + static_cast<size_t>(yi[1]) * width + xi[1];
+    const float* q2 = grey + static_cast<size_t>(yi[2]) * width + xi[2];
+    const float* q3 = grey + static_cast<size_t>(yi[3]) * width + xi[3];
+    const __m128 a = _mm_setr_ps(q0[0], q1[0], q2[0], q3[0]);
+    const __m128 b = _mm_setr_ps(q0[1], q1[1], q2[1], q3[1]);
+    const __m128 d = _mm_setr_ps(q0[width], q1[width], q2[width], q3[width]);
+    const __m128 e = _mm_setr_ps(q0[width + 1], q1[width + 1], q2[width + 1], q3[width + 1]);
+    const __m128 top = _mm_add_ps(a, _mm_mul_ps(wx, _mm_sub_ps(b, a)));
+    const __m128 bottom = _mm_add_ps(d, _mm_mul_ps(wx, _mm_sub_ps(e, d)));
+    const __m128 value = _mm_add_ps(top, _mm_mul_ps(wy, _mm_sub_ps(bottom, top)));
+    s = _mm_add_ps(s, value);
+    ss = _mm_add_ps(ss, _mm_mul_ps(value, value));
+    c = _mm_add_ps(c, _mm_mul_ps(_mm_loadu_ps(ref + t), value));
+  }
+  _mm_storeu_ps(sum, s);
+  _mm_storeu_ps(sum_sq, ss);
+  _mm_storeu_ps(cross, c);
+#else
+  for (; t + 4 <= n; t += 4) {
+    for (int j = 0; j < 4; ++j) {
+      const float value = Sample(grey, width, us[t + j], vs[t + j], max_x0, max_y0);
+      sum[j] += value;
+      sum_sq[j] += value * value;
+      cross[j] += ref[t + j] * value;
+    }
+  }
+#endif
+  SampleSums out;
+  out.sum = (sum[0] + sum[1]) + (sum[2] + sum[3]);
+  out.sum_sq = (sum_sq[0] + sum_sq[1]) + (sum_sq[2] + sum_sq[3]);
+  out.cross = (cross[0] + cross[1]) + (cross[2] + cross[3]);
+  for (; t < n; ++t) {
+    const float value = Sample(grey, width, us[t], vs[t], max_x0, max_y0);
+    out.sum += value;
+    out.sum_sq += value * value;
+    out.cross += ref[t] * value;
+  }
+  return out;
+}
 
 struct SourceGeometry {
   Eigen::Matrix3f M;  // K_s R_rs: reference-camera point to (unnormalized) source pixel
@@ -258,21 +337,10 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
             us[t] = std::max(0.0f, std::min(max_u, (st * ax[t] + bx) * inv_z));
             vs[t] = std::max(0.0f, std::min(max_v, (st * ay[t] + by) * inv_z));
           }
-          float sum = 0.0f, sum_sq = 0.0f, cross = 0.0f;
-          for (int t = 0; t < w->size; ++t) {
-            const int x0 = std::min(static_cast<int>(us[t]), g.width - 2);
-            const int y0 = std::min(static_cast<int>(vs[t]), g.height - 2);
-            const float wx = us[t] - x0, wy = vs[t] - y0;
-            const float* q = g.grey + static_cast<size_t>(y0) * g.width + x0;
-            const float top = q[0] + wx * (q[1] - q[0]);
-            const float bottom = q[g.width] + wx * (q[g.width + 1] - q[g.width]);
-            const float value = top + wy * (bottom - top);
-            sum += value;
-            sum_sq += value * value;
-            cross += ref_values[t] * value;  // ref_values are centred, so this is the covariance's sum
-          }
-          const float src_var = sum_sq - sum * sum / w->size;
-          score = src_var > 1e-3f ? cross / std::sqrt(var * src_var) : 0.0f;
+          // ref_values are centred, so `cross` is the covariance's sum.
+          const SampleSums sums = SumSamples(g.grey, g.width, g.height, us.data(), vs.data(), ref_values.data(), w->size);
+          const float src_var = sums.sum_sq - sums.sum * sums.sum / w->size;
+          score = src_var > 1e-3f ? sums.cross / std::sqrt(var * src_var) : 0.0f;
         }
       }
       // The wide search (strict) needs two sources to agree: one source alone finds a match somewhere along a
