@@ -71,6 +71,16 @@ DepthMap Scaled(const DepthMap& depth, float factor) {
   return out;
 }
 
+// The whole plane 25% too far (outside the local search's range), but for a 6 x 6 patch at its true depth: as the
+// network's depth where it blurs a surface into the background behind it.
+DepthMap FarWithATruePatch(const DepthMap& truth) {
+  DepthMap start = Scaled(truth, 1.25f);
+  for (int row = 34; row < 40; ++row) {
+    for (int col = 46; col < 52; ++col) start.at(row, col) = truth.at(row, col);
+  }
+  return start;
+}
+
 TEST(DepthRefinement, MovesADepthOffByAFewTenthsOfAPerCentOntoTheTexturedPlane) {
   const Rendered r = RenderSlantedPlane(3);
   const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
@@ -164,14 +174,10 @@ TEST(DepthRefinement, TheWideSearchTakesADepthThatOnlyOneSourceConfirms) {
 }
 
 TEST(DepthRefinement, PropagationCarriesAPlaneFromAPatchOfASurfaceToTheRestOfIt) {
-  // The whole plane 25% too far (outside the local search's range, and no wide search), but for one small patch
-  // at its true depth: as the network's depth where it blurs a surface into the background behind it.
+  // No wide search: only the propagation can carry the patch's plane.
   const Rendered r = RenderSlantedPlane(3);
   const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
-  DepthMap start = Scaled(r.truth, 1.25f);
-  for (int row = 34; row < 40; ++row) {
-    for (int col = 46; col < 52; ++col) start.at(row, col) = r.truth.at(row, col);
-  }
+  const DepthMap start = FarWithATruePatch(r.truth);
   DepthRefinementOptions options;
   options.num_threads = 2;
   const DepthMap local = RefineDepth(r.views[0], start, sources, options);
@@ -208,10 +214,7 @@ TEST(DepthRefinement, PropagationNeedsOnlyOneSourceThatSeesTheSurface) {
   const Eigen::Matrix3d turn(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitY()));
   r.views[2].pose = Pose::FromRotation(turn * r.views[2].pose.R(), turn * r.views[2].pose.t);
   const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
-  DepthMap start = Scaled(r.truth, 1.25f);
-  for (int row = 34; row < 40; ++row) {
-    for (int col = 46; col < 52; ++col) start.at(row, col) = r.truth.at(row, col);
-  }
+  const DepthMap start = FarWithATruePatch(r.truth);
   DepthRefinementOptions options;
   options.num_threads = 2;
   options.propagation_iterations = 4;
@@ -221,10 +224,7 @@ TEST(DepthRefinement, PropagationNeedsOnlyOneSourceThatSeesTheSurface) {
 
 TEST(DepthRefinement, PropagationMovesNothingWhereThePhotosCannotDecide) {
   Rendered r = RenderSlantedPlane(3);
-  DepthMap start = Scaled(r.truth, 1.25f);
-  for (int row = 34; row < 40; ++row) {
-    for (int col = 46; col < 52; ++col) start.at(row, col) = r.truth.at(row, col);
-  }
+  const DepthMap start = FarWithATruePatch(r.truth);
   for (RefinementView& view : r.views) std::fill(view.grey.begin(), view.grey.end(), 128.0f);
   const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
   DepthRefinementOptions options;
