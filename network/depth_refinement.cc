@@ -61,6 +61,31 @@ namespace {
 // along the same axes, so that a surface also crosses a gap of wrong pixels across the sweep's lines.
 constexpr std::array<std::array<int, 2>, 8> kPropagationOffsets = {
     {{-1, 0}, {1, 0}, {0, -1}, {0, 1}, {-5, 0}, {5, 0}, {0, -5}, {0, 5}}};
+// The furthest of them along an axis.
+constexpr int kPropagationReach = 5;
+
+// `mask` grown by `radius` pixels along both axes (a square of 2 * radius + 1 around every non-zero pixel).
+Mask DilateMask(const Mask& mask, int radius) {
+  const int width = mask.width(), height = mask.height();
+  Mask rows(width, height, 0), out(width, height, 0);
+  for (int r = 0; r < height; ++r) {
+    int last = -radius - 1;  // the last non-zero column seen, left to right
+    for (int c = 0; c < width + radius; ++c) {
+      if (c < width && mask.at(r, c) != 0) last = c;
+      const int target = c - radius;  // covered by a non-zero pixel within radius on either side
+      if (target >= 0 && c - last <= 2 * radius) rows.at(r, target) = 1;
+    }
+  }
+  for (int c = 0; c < width; ++c) {
+    int last = -radius - 1;
+    for (int r = 0; r < height + radius; ++r) {
+      if (r < height && rows.at(r, c) != 0) last = r;
+      const int target = r - radius;
+      if (target >= 0 && r - last <= 2 * radius) out.at(target, c) = 1;
+    }
+  }
+  return out;
+}
 
 // A neighbour's plane is tried only where it differs from the pixel's own, and from the planes tried before it,
 // by more than this much depth (relative) or this cosine between normals.
@@ -157,7 +182,8 @@ struct SourceGeometry {
 }  // namespace
 
 DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, const std::vector<RefinementView>& sources,
-                     const DepthRefinementOptions& options, DepthRefinementStats* stats) {
+                     const DepthRefinementOptions& options, DepthRefinementStats* stats, const Mask* active,
+                     DepthMap* scores) {
   options.Check();
   const auto start = std::chrono::steady_clock::now();
   const int width = depth.width(), height = depth.height();
@@ -187,8 +213,19 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     geometry.push_back(g);
   }
 
+  MVS2_CHECK(active == nullptr || (active->width() == width && active->height() == height),
+             "depth refinement: the active mask must be the depth map's size " << width << "x" << height);
   DepthMap out = depth;
-  if (geometry.empty()) return out;
+  if (scores != nullptr) *scores = DepthMap(width, height, std::nanf(""));
+  if (geometry.empty()) {
+    if (stats != nullptr) *stats = DepthRefinementStats();
+    return out;
+  }
+  // With an active mask: the pixels whose own planes the propagation scores, those within its reach of an
+  // active pixel (the propagation's offsets, at most kPropagationReach pixels along an axis).
+  Mask lenders;
+  if (active != nullptr) lenders = DilateMask(*active, kPropagationReach);
+  auto is_active = [&](int row, int col) { return active == nullptr || active->at(row, col) != 0; };
   // The network's normals, for the first pass; released after it (the propagation needs the memory).
   NormalMap normals = NormalsFromDepth(depth, reference.camera, 0.05, 1, options.num_threads);
   const float fx = static_cast<float>(reference.camera.fx()), fy = static_cast<float>(reference.camera.fy());
@@ -460,7 +497,8 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         if (!(d > 0.0f) || row - R < 0 || col - R < 0 || row + R >= height || col + R >= width) continue;
         float& best = best_scores.at(row, col);
         // The sweeps skip what the scoring pass left unscored: flat windows.
-        if (pass != kScoreOwnPlanes && std::isnan(best)) continue;
+        if (pass != kScoreOwnPlanes && (std::isnan(best) || !is_active(row, col))) continue;
+        if (pass == kScoreOwnPlanes && active != nullptr && lenders.at(row, col) == 0) continue;
         if (pass == kScoreOwnPlanes && (!load_window(col) || var / w->size < min_search_var)) continue;
         Eigen::Vector3f n = next_normals.normal(row, col);
         if (n.squaredNorm() < 0.5f) n = fronto;
@@ -558,7 +596,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     }
     for (int col = 0; col < width; ++col) {
       const float d = depth.at(row, col);
-      if (!(d > 0.0f)) continue;
+      if (!(d > 0.0f) || !is_active(row, col)) continue;
       ++counts[0];
       if (row - R < 0 || col - R < 0 || row + R >= height || col + R >= width) {
         ++counts[3];
@@ -630,7 +668,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
   normals = NormalMap();
   wide_normals = NormalMap();
   from_wide = Mask();
-  if (options.propagation_iterations > 0) {
+  if (options.propagation_iterations > 0 || scores != nullptr) {
     next_normals = NormalsFromDepth(out, reference.camera, 0.05, kRefinedNormalStride, options.num_threads);
     best_scores = DepthMap(width, height, std::nanf(""));
     plane_stamps.assign(static_cast<size_t>(width) * height, 0);
@@ -651,6 +689,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       ParallelFor(along_rows ? height : width, options.num_threads,
                   [&](size_t line, int) { process_row(line, along_rows ? kSweepRow : kSweepColumn); });
     }
+    if (scores != nullptr) *scores = std::move(best_scores);
   }
   if (stats != nullptr) {
     *stats = DepthRefinementStats();

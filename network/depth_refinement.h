@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "core/camera.h"
+#include "core/image.h"
 #include "core/map.h"
 #include "core/pose.h"
 
@@ -86,6 +87,7 @@ struct DepthRefinementStats {
   size_t range_edge = 0;   // kept: best at an end of the tried range
   size_t wide = 0;         // moved to the optimum of the wide search
   size_t propagated = 0;   // took a neighbour's plane in the propagation (counted once per pixel and sweep)
+  size_t fallback = 0;     // refined again against further sources (a caller's second pass; not RefineDepth's)
   double seconds = 0.0;
 };
 
@@ -95,8 +97,17 @@ std::vector<float> GreyFromRgb(const unsigned char* rgb, int width, int height);
 // The refined depth of `reference` (same size as reference.grey) against `sources`; the sources' scores are
 // aggregated as the mean of the better half (rounded up) of those that see the whole window, so one occluded
 // source does not decide. Pixels without depth stay without.
+//
+// With `active` (the depth map's size; may be null): only its non-zero pixels are searched and take planes; the
+// others keep their depth, and score their own planes against these sources only to lend them to active
+// neighbours in the propagation (those within the propagation's reach). A second refinement against further
+// sources, of the pixels the first one left unconfirmed, is this (pipelines' --refine_fallback_views).
+// With `scores` (may be null): each pixel's aggregated score of its final plane against these sources, as the
+// propagation scores it; NaN where no plane was scored (no depth, near the border, a window without the searches'
+// texture, or outside `active`'s reach), -2 where no source sees the window. Stats count the active pixels only.
 DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, const std::vector<RefinementView>& sources,
-                     const DepthRefinementOptions& options, DepthRefinementStats* stats = nullptr);
+                     const DepthRefinementOptions& options, DepthRefinementStats* stats = nullptr,
+                     const Mask* active = nullptr, DepthMap* scores = nullptr);
 
 // The stride (pixels) of the normals of a refined depth map (core's NormalsFromDepth): the refinement moves every
 // pixel on its own, and its pixel-scale noise tilts normals taken over +-1 pixel. On the synthetic scenes 68% of

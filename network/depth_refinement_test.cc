@@ -222,6 +222,57 @@ TEST(DepthRefinement, PropagationNeedsOnlyOneSourceThatSeesTheSurface) {
   EXPECT_GT(FractionWithin(propagated, r.truth, 0.01, 5), 0.9);
 }
 
+TEST(DepthRefinement, OnlyActivePixelsMoveAndTheOthersLendThemTheirPlanes) {
+  // The true patch (columns 46-51) lies outside the active pixels (columns 0-45): only its planes, lent across
+  // the mask's edge, can bring the active part of the surface to its depth.
+  const Rendered r = RenderSlantedPlane(3);
+  const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
+  const DepthMap start = FarWithATruePatch(r.truth);
+  Mask active(start.width(), start.height(), 0);
+  for (int row = 0; row < start.height(); ++row) {
+    for (int col = 0; col < 46; ++col) active.at(row, col) = 1;
+  }
+  DepthRefinementOptions options;
+  options.num_threads = 2;
+  options.propagation_iterations = 4;
+  DepthRefinementStats stats;
+  DepthMap scores;
+  const DepthMap refined = RefineDepth(r.views[0], start, sources, options, &stats, &active, &scores);
+  size_t active_total = 0, active_good = 0;
+  for (int row = 0; row < start.height(); ++row) {
+    for (int col = 0; col < start.width(); ++col) {
+      if (active.at(row, col) == 0) {
+        ASSERT_EQ(refined.at(row, col), start.at(row, col)) << row << ", " << col;
+        continue;
+      }
+      if (row < 5 || col < 5 || row >= start.height() - 5) continue;
+      ++active_total;
+      active_good += std::abs(refined.at(row, col) - r.truth.at(row, col)) <= 0.01f * r.truth.at(row, col);
+    }
+  }
+  EXPECT_GT(static_cast<double>(active_good) / active_total, 0.85);
+  EXPECT_EQ(stats.pixels, static_cast<size_t>(46 * start.height()));
+  // Scores: of the final planes where something was scored, nothing beyond the propagation's reach of the mask.
+  EXPECT_GT(scores.at(36, 30), 0.7f);
+  EXPECT_TRUE(std::isnan(scores.at(36, 70)));
+  EXPECT_TRUE(std::isnan(scores.at(1, 30)));  // no full window at the border
+
+  // Without a mask, every textured pixel's final plane has a score; the surface's confirm it highly.
+  const DepthMap all = RefineDepth(r.views[0], start, sources, options, nullptr, nullptr, &scores);
+  size_t scored = 0, high = 0;
+  for (int row = 5; row < start.height() - 5; ++row) {
+    for (int col = 5; col < start.width() - 5; ++col) {
+      if (std::isnan(scores.at(row, col))) continue;
+      ++scored;
+      high += scores.at(row, col) > 0.7f;
+    }
+  }
+  EXPECT_GT(scored, static_cast<size_t>((start.width() - 10) * (start.height() - 10)) * 9 / 10);
+  EXPECT_GT(static_cast<double>(high) / scored, 0.9);
+  // Asking for the scores changes nothing in the maps.
+  EXPECT_EQ(all.data(), RefineDepth(r.views[0], start, sources, options).data());
+}
+
 TEST(DepthRefinement, PropagationMovesNothingWhereThePhotosCannotDecide) {
   Rendered r = RenderSlantedPlane(3);
   const DepthMap start = FarWithATruePatch(r.truth);

@@ -94,6 +94,8 @@ void PatchMatchStereoOptions::Check() const {
              "patch_match_stereo: --refine_wide must be 0 (off) or in [3, 512], got " << refine_wide);
   MVS2_CHECK(refine_propagation >= 0 && refine_propagation <= 16,
              "patch_match_stereo: --refine_propagation must be in [0, 16] (0 = off), got " << refine_propagation);
+  MVS2_CHECK(refine_fallback_views >= 0 && refine_fallback_views <= 16,
+             "patch_match_stereo: --refine_fallback_views must be in [0, 16] (0 = off), got " << refine_fallback_views);
   MVS2_CHECK(num_threads == -1 || num_threads >= 1,
              "patch_match_stereo: --num_threads must be -1 (all cores) or at least 1, got " << num_threads);
   MVS2_CHECK(!memory_budget_gb || std::isfinite(*memory_budget_gb),
@@ -376,17 +378,49 @@ DepthMap RefineAgainstNeighbours(const ViewSet& views, int v, const DepthMap& de
                                  network::DepthRefinementStats* stats) {
   network::RefinementView reference{views[v].camera, views[v].pose, cache->Get(views, v), views[v].depth_min,
                                     views[v].depth_max};
-  std::vector<network::RefinementView> sources;
-  const size_t n = std::min(views[v].neighbors.size(), static_cast<size_t>(options.refine_views));
-  for (size_t k = 0; k < n; ++k) {
-    const int s = views[v].neighbors[k];
-    sources.push_back(network::RefinementView{views[s].camera, views[s].pose, cache->Get(views, s), 0.0, 0.0});
-  }
+  const std::vector<int>& neighbors = views[v].neighbors;
+  auto sources_in = [&](size_t begin, size_t end) {
+    std::vector<network::RefinementView> sources;
+    for (size_t k = begin; k < std::min(end, neighbors.size()); ++k) {
+      const int s = neighbors[k];
+      sources.push_back(network::RefinementView{views[s].camera, views[s].pose, cache->Get(views, s), 0.0, 0.0});
+    }
+    return sources;
+  };
   network::DepthRefinementOptions refine;
   refine.num_threads = options.num_threads;
   refine.wide_hypotheses = options.refine_wide;
   refine.propagation_iterations = options.refine_propagation;
-  return network::RefineDepth(reference, depth, sources, refine, stats);
+  const size_t first = static_cast<size_t>(options.refine_views);
+  const bool fallback = options.refine_fallback_views > 0 && neighbors.size() > first;
+  DepthMap scores;
+  DepthMap refined =
+      network::RefineDepth(reference, depth, sources_in(0, first), refine, stats, nullptr, fallback ? &scores : nullptr);
+  if (!fallback) return refined;
+  // The pixels the first sources left unconfirmed: textured (scored), below the bar or seen by none of them.
+  Mask unconfirmed(depth.width(), depth.height(), 0);
+  size_t count = 0;
+  for (int r = 0; r < depth.height(); ++r) {
+    for (int c = 0; c < depth.width(); ++c) {
+      const float score = scores.at(r, c);
+      if (!std::isnan(score) && score < kRefineFallbackBelow) {
+        unconfirmed.at(r, c) = 1;
+        ++count;
+      }
+    }
+  }
+  if (count == 0) return refined;
+  network::DepthRefinementStats second;
+  refined = network::RefineDepth(reference, refined, sources_in(first, first + options.refine_fallback_views),
+                                 refine, &second, &unconfirmed);
+  if (stats != nullptr) {
+    stats->refined += second.refined;
+    stats->wide += second.wide;
+    stats->propagated += second.propagated;
+    stats->fallback += second.pixels;
+    stats->seconds += second.seconds;
+  }
+  return refined;
 }
 
 double PeakRssGb() {
@@ -667,6 +701,9 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
     if (options.refine_propagation > 0) {
       network_key << " propagation " << options.refine_propagation << " better_half";
     }
+    if (options.refine_fallback_views > 0) {
+      network_key << " fallback " << options.refine_fallback_views << " below " << FormatExact(kRefineFallbackBelow);
+    }
   }
   std::vector<std::string> raw_keys(views.size());
   for (const int v : keyed) {
@@ -759,7 +796,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
     network::SceneInference inference(inference_options);
 
     if (!raw_todo.empty()) {
-      GreyCache grey_cache(ws, 2 * options.refine_views + 2);
+      GreyCache grey_cache(ws, 2 * (options.refine_views + options.refine_fallback_views) + 2);
       const network::ImageLoader images = [&](int v) {
         RgbImage image = LoadImage((fs::path(ws) / "images" / views[v].name).string(), views[v].camera);
         if (options.refine_views > 0) grey_cache.Put(v, image);
@@ -784,6 +821,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
           refinement.refined += refined.refined;
           refinement.wide += refined.wide;
           refinement.propagated += refined.propagated;
+          refinement.fallback += refined.fallback;
           refinement.seconds += refined.seconds;
         }
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "photometric"), result.depth);
@@ -804,6 +842,10 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
         if (options.refine_propagation > 0) {
           *log << ", then " << refinement.propagated << " to a neighbour's plane in " << options.refine_propagation
                << " propagation sweeps";
+        }
+        if (options.refine_fallback_views > 0) {
+          *log << "; " << refinement.fallback << " it left unconfirmed refined again against "
+               << options.refine_fallback_views << " further neighbours";
         }
         *log << ", in " << Progress::FormatDuration(refinement.seconds) << std::endl;
       }

@@ -81,6 +81,12 @@ struct ColmapPatchMatchOptions {
 // 3.3-3.7 GiB with the 4 GB budget it replaced, in the same time (docs/BENCHMARKS.md, "Quality"); 640x480 and
 // 800x600 views warp all their planes at once either way.
 constexpr double kDefaultMemoryBudgetGb = 2.5;
+// The score (the refinement's aggregated NCC of a pixel's final plane) below which refine_fallback_views refines
+// a pixel again against further neighbours. On the rendered scenes of bench/run_quality_bench.sh, with two
+// fallback views and 4 propagation sweeps, F at 1% (objects_ring / blocks_hemi / terrain_fwd) was 0.982 / 0.889 /
+// 0.954 at 0.6, 0.982 / 0.894 / 0.955 at 0.7 and 0.982 / 0.892 / 0.958 at 0.8, with 20% more pixels refined
+// again on blocks_hemi at 0.8 than at 0.7 (docs/BENCHMARKS.md, "Quality").
+constexpr float kRefineFallbackBelow = 0.7f;
 
 struct PatchMatchStereoOptions {
   std::string workspace_path;
@@ -113,6 +119,12 @@ struct PatchMatchStereoOptions {
   // The refinement's patch-match propagation (DepthRefinementOptions::propagation_iterations): rounds in which
   // every pixel tries its neighbours' planes; 0 = off. Nothing without refine_views.
   int refine_propagation = 0;
+  // Then, where the reference has further neighbours, a second refinement against the next this many of them
+  // (after the first refine_views), of the pixels that the first one left unconfirmed: a textured window whose
+  // final plane scores below kRefineFallbackBelow against the first sources (or that they do not see). Surfaces
+  // that the best sources cannot see (occluded in them) get their depth from views that can. 0 = off. Nothing
+  // without refine_views.
+  int refine_fallback_views = 0;
   // Masks of the workspace images, MASK_PATH/NAME.png as COLMAP's --StereoFusion.mask_path names them (zero =
   // excluded; resized with nearest neighbour to the map size): masked pixels get no depth and no confidence in
   // the maps computed by this run, so the geometric pass and fusion never see them. A missing mask is an error

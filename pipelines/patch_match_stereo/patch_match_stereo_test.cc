@@ -210,6 +210,12 @@ TEST_F(PatchMatchStereoTest, RerunWithOtherOptionsOrInputsRecomputesWhatChanged)
   EXPECT_EQ(RunPatchMatchStereo(propagation).num_stale, 6);
   EXPECT_EQ(RunPatchMatchStereo(propagation).num_resumed, 6);
   EXPECT_EQ(RunPatchMatchStereo(Options(ws)).num_stale, 6);
+  // And the fallback's further sources.
+  PatchMatchStereoOptions fallback = Options(ws);
+  fallback.refine_fallback_views = 2;
+  EXPECT_EQ(RunPatchMatchStereo(fallback).num_stale, 6);
+  EXPECT_EQ(RunPatchMatchStereo(fallback).num_resumed, 6);
+  EXPECT_EQ(RunPatchMatchStereo(Options(ws)).num_stale, 6);
 
   // One photo changed: its maps, and the geometric maps of the references that use it as a source.
   const colmap::Reconstruction model = colmap::ReadSparseModel(ws + "/sparse");

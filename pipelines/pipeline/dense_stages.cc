@@ -50,6 +50,7 @@ PatchMatchStereoOptions Pipeline::DepthSettings() const {
   pms.refine_views = settings_.preset.refine_views;
   pms.refine_wide = settings_.preset.refine_wide;
   pms.refine_propagation = settings_.preset.refine_propagation;
+  pms.refine_fallback_views = settings_.preset.refine_fallback_views;
   pms.weights = settings_.weights;
   pms.device = options_.device;
   pms.num_threads = options_.num_threads;
@@ -81,6 +82,7 @@ MemoryPlan Pipeline::PlanStageMemory() const {
   scene.refine_views = p.refine_views;
   scene.refine_wide = p.refine_wide;
   scene.refine_propagation = p.refine_propagation;
+  scene.refine_fallback_views = p.refine_fallback_views;
   scene.network_budget_gb = options_.memory_budget_gb;
   scene.min_num_pixels = p.fusion.min_num_pixels;
   return PlanMemory(scene, GetMemoryBudget(options_.max_memory_gb));

@@ -96,11 +96,14 @@ double NetworkBytes(const SceneSize& s) {
   // group's warped features, the variance accumulators and the U-Net's first scale (6 such volumes), then the
   // refinement at full resolution (the grey images of its neighbours and its hypotheses' maps, and the
   // propagation's: the planes of the sweep before and its scores, 9 floats a pixel, and the stamps of the planes
-  // each pixel scored, 10 bytes).
+  // each pixel scored, 10 bytes; a fallback pass adds its sources' grey images, and the first pass's scores and the
+  // unconfirmed pixels, 2.5 floats a pixel).
   const double volume = s.pixels / 16.0 * std::max(s.num_depths, 1) * 8.0 * 4.0 * 6.0;
   const double refine =
-      s.refine_views > 0 ? s.pixels * 4.0 * (2.0 * s.refine_views + 2.0 + std::min(s.refine_wide, 16) + 8.0 +
-                                            (s.refine_propagation > 0 ? 9.0 + 2.5 : 0.0))
+      s.refine_views > 0 ? s.pixels * 4.0 * (2.0 * (s.refine_views + s.refine_fallback_views) + 2.0 +
+                                            std::min(s.refine_wide, 16) + 8.0 +
+                                            (s.refine_propagation > 0 ? 9.0 + 2.5 : 0.0) +
+                                            (s.refine_fallback_views > 0 ? 2.5 : 0.0))
                          : 0.0;
   const double network = volume + refine + s.pixels * 3.0 * (std::max(s.num_views, 2) + 1.0) * 4.0;
   return s.network_budget_gb > 0 ? std::min(network, s.network_budget_gb * kGb) : network;

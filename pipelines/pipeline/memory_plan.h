@@ -37,6 +37,7 @@ struct SceneSize {
   int refine_views = 0;
   int refine_wide = 0;
   int refine_propagation = 0;
+  int refine_fallback_views = 0;
   double network_budget_gb = 4.0;  // --memory_budget_gb (<= 0: unbounded)
   int min_num_pixels = 3;          // fusion: views that must agree on a point
 };

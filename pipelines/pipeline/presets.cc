@@ -51,15 +51,28 @@ QualityPreset GetQualityPreset(const std::string& name) {
     preset.num_views = 0;
     preset.refine_views = 2;
     preset.refine_wide = 48;
-    preset.refine_propagation = 2;
+    // The pixels the two best neighbours leave unconfirmed refined again against the next two, and 4 sweeps
+    // (were none and 2): F at 1% on the rendered scenes 0.982 / 0.852 / 0.948 -> 0.982 / 0.894 / 0.955,
+    // templeSparseRing 186.0 k -> 192.5 k points inside its box (97.2% both), dinoSparseRing 267.6 k -> 276.5 k,
+    // for 0.08-0.19 s more per view. On blocks_hemi 11% of the surface's pixels were seen by other views but by
+    // neither of the two best (0.3% of them within 1% of the truth before the fallback). Each alone: 4 sweeps
+    // 0.982 / 0.874 / 0.952, the fallback with 2 sweeps 0.981 / 0.882 / 0.954; a third refinement view (the
+    // better two of three everywhere) 0.977 / 0.853 / 0.951, slower (docs/BENCHMARKS.md, "Quality").
+    preset.refine_propagation = 4;
+    preset.refine_fallback_views = 2;
     preset.fusion.min_num_pixels = 3;
   } else if (name == "high") {
     preset.max_image_size = 2400;
     preset.num_depths = 128;
     preset.num_views = 0;
-    preset.refine_views = 4;
+    // Two views and a fallback of four more, 6 sweeps (were 4 views, the better two of them everywhere, and 4
+    // sweeps): F at 1% on the rendered scenes 0.980 / 0.889 / 0.955 -> 0.982 / 0.900 / 0.956, at or above
+    // default's on each, in 1.3-1.7 s per view instead of 1.6-2.7. Four views with a fallback of two and 6 sweeps
+    // gave 0.979 / 0.890 / 0.959, two and two 0.982 / 0.902 / 0.954 (docs/BENCHMARKS.md, "Quality").
+    preset.refine_views = 2;
     preset.refine_wide = 96;
-    preset.refine_propagation = 4;
+    preset.refine_propagation = 6;
+    preset.refine_fallback_views = 4;
     preset.fusion.min_num_pixels = 3;
   } else {
     MVS2_THROW("--quality must be fast, default or high, got '" << name << "'");

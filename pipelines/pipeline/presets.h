@@ -18,6 +18,7 @@ struct QualityPreset {
   int refine_views = 0;       // photometric refinement of the depth against this many neighbours; 0 = off
   int refine_wide = 0;        // the refinement's wide search: depths swept where the local one fails; 0 = off
   int refine_propagation = 0; // the refinement's patch-match propagation rounds; 0 = off
+  int refine_fallback_views = 0;  // then the unconfirmed pixels against this many further neighbours; 0 = off
   fusion::FusionOptions fusion;
   fusion::PointFilterOptions filters;
 };

@@ -62,6 +62,7 @@ void Pipeline::CheckOptions() {
   if (o.refine_views) p.refine_views = *o.refine_views;
   if (o.refine_wide) p.refine_wide = *o.refine_wide;
   if (o.refine_propagation) p.refine_propagation = *o.refine_propagation;
+  if (o.refine_fallback_views) p.refine_fallback_views = *o.refine_fallback_views;
   if (o.min_num_pixels) p.fusion.min_num_pixels = *o.min_num_pixels;
   p.fusion.num_threads = o.num_threads;
   MVS2_CHECK(p.max_image_size == -1 || p.max_image_size >= 32,
@@ -338,6 +339,9 @@ std::vector<Pipeline::Stage> Pipeline::BuildStages(const std::string& fingerprin
                      {"refine", std::to_string(p.refine_views) + " views, wide " + std::to_string(p.refine_wide) +
                                     (p.refine_propagation > 0
                                          ? ", propagation " + std::to_string(p.refine_propagation)
+                                         : "") +
+                                    (p.refine_fallback_views > 0
+                                         ? ", fallback " + std::to_string(p.refine_fallback_views)
                                          : "")},
                      {"device", options_.device},
                      {"adapt_iters", std::to_string(options_.adapt_iters)},
