@@ -266,7 +266,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
   const int max_k = std::max({K, options.wide_hypotheses, kMaxPlanesTried});
   const bool single_source_wide = options.wide_single_min_ncc < 1.0;
 
-  std::vector<std::array<size_t, 6>> row_stats(height, std::array<size_t, 6>{});
+  std::vector<std::array<size_t, 7>> row_stats(height, std::array<size_t, 7>{});
   // Pixels the wide search placed (their window was fronto-parallel), and the normals of the refined map that
   // the second pass gives their windows.
   Mask from_wide(width, height, 0);
@@ -289,11 +289,11 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
   // The passes of process_row: every pixel with depth (row_index a row); a local search again for those of the
   // wide search, now with the normal of their refined neighbourhood (a row); the propagation's scoring of every
   // pixel's own plane (a row), and its sweeps along a row or down a column (row_index that column).
-  enum Pass { kSearch, kWideAgain, kScoreOwnPlanes, kSweepRow, kSweepColumn };
+  enum Pass { kSearch, kWideAgain, kScoreOwnPlanes, kSweepRow, kSweepColumn, kPolish };
   auto process_row = [&](size_t row_index, Pass pass) {
     int row = static_cast<int>(row_index);  // the propagation's column sweeps move it
-    // pixels, refined, flat, low score, range edge, found by the wide search
-    std::array<size_t, 6>& counts = row_stats[row];
+    // pixels, refined, flat, low score, range edge, found by the wide search, polished
+    std::array<size_t, 7>& counts = row_stats[row];
     std::vector<float> ref_values(num_taps);
     std::vector<Eigen::Vector3f> tap_points(num_taps);
     std::vector<float> tap_depths(num_taps);
@@ -582,6 +582,22 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       }
       return;
     }
+    if (pass == kPolish) {
+      // Reads only this pixel's depth and normal, and writes only its depth: rows are independent.
+      strict = false;
+      w = &fine;
+      if (row - R < 0 || row + R >= height) return;
+      for (int col = R; col + R < width; ++col) {
+        if (plane_stamps[static_cast<size_t>(row) * width + col] == 0 || !is_active(row, col)) continue;
+        float refined = 0.0f, score = 0.0f;
+        if (load_window(col) &&
+            local_search(col, out.at(row, col), next_normals.normal(row, col), &refined, &score) == 0) {
+          out.at(row, col) = refined;
+          ++counts[6];
+        }
+      }
+      return;
+    }
     if (pass == kWideAgain) {
       for (int col = 0; col < width; ++col) {
         if (from_wide.at(row, col) == 0) continue;
@@ -689,6 +705,9 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       ParallelFor(along_rows ? height : width, options.num_threads,
                   [&](size_t line, int) { process_row(line, along_rows ? kSweepRow : kSweepColumn); });
     }
+    if (options.polish && options.propagation_iterations > 0) {
+      ParallelFor(height, options.num_threads, [&](size_t row, int) { process_row(row, kPolish); });
+    }
     if (scores != nullptr) *scores = std::move(best_scores);
   }
   if (stats != nullptr) {
@@ -700,6 +719,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       stats->low_score += c[3];
       stats->range_edge += c[4];
       stats->wide += c[5];
+      stats->polished += c[6];
     }
     for (const size_t p : line_propagated) stats->propagated += p;
     stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

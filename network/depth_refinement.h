@@ -56,6 +56,13 @@ struct DepthRefinementOptions {
   // over from the pixels of it that the searches above did place. The result does not depend on num_threads.
   // 0 = off.
   int propagation_iterations = 0;
+  // After the sweeps, the local search once more around every plane the propagation moved a pixel to (its depth
+  // and normal, the same 7 depths): a neighbour's plane is taken as it was found there, not refined at this
+  // pixel. On the rendered scenes of bench/run_quality_bench.sh at the default preset's other settings it raised
+  // F at 0.2% (objects_ring / blocks_hemi / terrain_fwd) 0.919 / 0.719 / 0.397 -> 0.921 / 0.745 / 0.402 and at 1%
+  // by 0.001-0.004, for 0.10-0.16 s more per 640x480 view (docs/BENCHMARKS.md, "Quality"). Nothing without
+  // the propagation.
+  bool polish = false;
   // The searches that look far from the network's depth, the wide one and the propagation, skip windows whose
   // grey standard deviation is below this (8-bit levels): their NCC is mostly noise (a few levels on a dark
   // backdrop), and two sources then agree on a far depth or a neighbour's plane by chance. On templeSparseRing
@@ -87,6 +94,7 @@ struct DepthRefinementStats {
   size_t range_edge = 0;   // kept: best at an end of the tried range
   size_t wide = 0;         // moved to the optimum of the wide search
   size_t propagated = 0;   // took a neighbour's plane in the propagation (counted once per pixel and sweep)
+  size_t polished = 0;     // moved again by the polish after the propagation
   size_t fallback = 0;     // refined again against further sources (a caller's second pass; not RefineDepth's)
   double seconds = 0.0;
 };

@@ -207,6 +207,30 @@ TEST(DepthRefinement, PropagationCarriesAPlaneFromAPatchOfASurfaceToTheRestOfIt)
   }
 }
 
+TEST(DepthRefinement, ThePolishRefinesThePlanesThePropagationCarried) {
+  const Rendered r = RenderSlantedPlane(3);
+  const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
+  const DepthMap start = FarWithATruePatch(r.truth);
+  DepthRefinementOptions options;
+  options.num_threads = 2;
+  options.propagation_iterations = 4;
+  const DepthMap carried = RefineDepth(r.views[0], start, sources, options);
+  options.polish = true;
+  DepthRefinementStats stats;
+  const DepthMap polished = RefineDepth(r.views[0], start, sources, options, &stats);
+  // The carried planes are right to 0.4% (the propagation test), but under 0.1% on fewer than half of the
+  // pixels: each was found at another pixel, with that pixel's normal. The polish's parabola takes most there.
+  EXPECT_LT(FractionWithin(carried, r.truth, 0.001, 5), 0.5);
+  EXPECT_GT(FractionWithin(polished, r.truth, 0.001, 5), 0.55);
+  EXPECT_GT(FractionWithin(polished, r.truth, 0.002, 5), FractionWithin(carried, r.truth, 0.002, 5) + 0.05);
+  EXPECT_GT(FractionWithin(polished, r.truth, 0.01, 5), 0.95);
+  EXPECT_GT(stats.polished, stats.propagated / 2);
+  // Nothing to polish without the propagation.
+  options.propagation_iterations = 0;
+  EXPECT_EQ(RefineDepth(r.views[0], start, sources, options).data(), RefineDepth(r.views[0], start, sources,
+                                                                                  DepthRefinementOptions()).data());
+}
+
 TEST(DepthRefinement, PropagationNeedsOnlyOneSourceThatSeesTheSurface) {
   // The second source looks the other way (no window falls inside its image): the first one alone scores the
   // planes, as it does where one source's view of a surface is cut off by its frame.

@@ -161,6 +161,8 @@ int RunPatchMatchStereoCommand(int argc, char** argv) {
      "the refinement's patch-match propagation: sweeps in which each pixel tries its neighbours' planes (0 = off)")
     ("refine_fallback_views", po::value(&options.refine_fallback_views)->default_value(options.refine_fallback_views),
      "then refine the pixels the first refine_views neighbours leave unconfirmed against this many more (0 = off)")
+    ("refine_polish", po::value(&options.refine_polish)->default_value(options.refine_polish),
+     "after the propagation, a last local search around every plane it moved a pixel to (0 | 1)")
     ("mask_path", po::value(&options.mask_path),
      "masks MASK_PATH/NAME.png of the workspace images (zero = no depth), as --StereoFusion.mask_path")
     ("image_list", po::value(&options.image_list),

@@ -391,6 +391,7 @@ DepthMap RefineAgainstNeighbours(const ViewSet& views, int v, const DepthMap& de
   refine.num_threads = options.num_threads;
   refine.wide_hypotheses = options.refine_wide;
   refine.propagation_iterations = options.refine_propagation;
+  refine.polish = options.refine_polish;
   const size_t first = static_cast<size_t>(options.refine_views);
   const bool fallback = options.refine_fallback_views > 0 && neighbors.size() > first;
   DepthMap scores;
@@ -417,6 +418,7 @@ DepthMap RefineAgainstNeighbours(const ViewSet& views, int v, const DepthMap& de
     stats->refined += second.refined;
     stats->wide += second.wide;
     stats->propagated += second.propagated;
+    stats->polished += second.polished;
     stats->fallback += second.pixels;
     stats->seconds += second.seconds;
   }
@@ -701,6 +703,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
     if (options.refine_propagation > 0) {
       network_key << " propagation " << options.refine_propagation << " better_half";
     }
+    if (options.refine_polish && options.refine_propagation > 0) network_key << " polish";
     if (options.refine_fallback_views > 0) {
       network_key << " fallback " << options.refine_fallback_views << " below " << FormatExact(kRefineFallbackBelow);
     }
@@ -822,6 +825,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
           refinement.wide += refined.wide;
           refinement.propagated += refined.propagated;
           refinement.fallback += refined.fallback;
+          refinement.polished += refined.polished;
           refinement.seconds += refined.seconds;
         }
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "photometric"), result.depth);
@@ -842,6 +846,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
         if (options.refine_propagation > 0) {
           *log << ", then " << refinement.propagated << " to a neighbour's plane in " << options.refine_propagation
                << " propagation sweeps";
+          if (options.refine_polish) *log << " (" << refinement.polished << " of them moved again by the polish)";
         }
         if (options.refine_fallback_views > 0) {
           *log << "; " << refinement.fallback << " it left unconfirmed refined again against "

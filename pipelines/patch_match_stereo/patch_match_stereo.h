@@ -125,6 +125,9 @@ struct PatchMatchStereoOptions {
   // that the best sources cannot see (occluded in them) get their depth from views that can. 0 = off. Nothing
   // without refine_views.
   int refine_fallback_views = 0;
+  // After the propagation, a last local search around every plane it moved a pixel to
+  // (DepthRefinementOptions::polish). Nothing without refine_propagation.
+  bool refine_polish = false;
   // Masks of the workspace images, MASK_PATH/NAME.png as COLMAP's --StereoFusion.mask_path names them (zero =
   // excluded; resized with nearest neighbour to the map size): masked pixels get no depth and no confidence in
   // the maps computed by this run, so the geometric pass and fusion never see them. A missing mask is an error

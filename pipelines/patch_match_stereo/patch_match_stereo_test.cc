@@ -215,6 +215,11 @@ TEST_F(PatchMatchStereoTest, RerunWithOtherOptionsOrInputsRecomputesWhatChanged)
   fallback.refine_fallback_views = 2;
   EXPECT_EQ(RunPatchMatchStereo(fallback).num_stale, 6);
   EXPECT_EQ(RunPatchMatchStereo(fallback).num_resumed, 6);
+  // And the polish, where there is a propagation to polish.
+  PatchMatchStereoOptions polish = propagation;
+  polish.refine_polish = true;
+  EXPECT_EQ(RunPatchMatchStereo(polish).num_stale, 6);
+  EXPECT_EQ(RunPatchMatchStereo(polish).num_resumed, 6);
   EXPECT_EQ(RunPatchMatchStereo(Options(ws)).num_stale, 6);
 
   // One photo changed: its maps, and the geometric maps of the references that use it as a source.

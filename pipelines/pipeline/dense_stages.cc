@@ -51,6 +51,7 @@ PatchMatchStereoOptions Pipeline::DepthSettings() const {
   pms.refine_wide = settings_.preset.refine_wide;
   pms.refine_propagation = settings_.preset.refine_propagation;
   pms.refine_fallback_views = settings_.preset.refine_fallback_views;
+  pms.refine_polish = settings_.preset.refine_polish;
   pms.weights = settings_.weights;
   pms.device = options_.device;
   pms.num_threads = options_.num_threads;

@@ -47,7 +47,7 @@ int main(int argc, char** argv) {
   desc.add_options()
     ("help,h", "print this help")
     ("quality", po::value(&options.quality)->default_value(options.quality),
-     "preset: fast | default | high (sets the eight options below and the fusion's thresholds, docs/PIPELINE.md; explicit values win)")
+     "preset: fast | default | high (sets the nine options below and the fusion's thresholds, docs/PIPELINE.md; explicit values win)")
     ("max_image_size", po::value<int>(), "longest image side for depth (undistorter downscales); -1 = keep")
     ("num_depths", po::value<int>(), "depth planes of the network")
     ("num_views", po::value<int>(), "source views per reference image; 0 = the weights' group size minus one (the presets' choice)")
@@ -55,6 +55,7 @@ int main(int argc, char** argv) {
     ("refine_wide", po::value<int>(), "the refinement's wide search where the network's depth is not confirmed: depths swept; 0 = off")
     ("refine_propagation", po::value<int>(), "the refinement's patch-match propagation: sweeps in which each pixel tries its neighbours' planes; 0 = off")
     ("refine_fallback_views", po::value<int>(), "then the refinement of the pixels its first neighbours leave unconfirmed against this many more; 0 = off")
+    ("refine_polish", po::value<bool>(), "after the propagation, a last local search around every plane it moved a pixel to: 0 | 1")
     ("min_num_pixels", po::value<int>(), "fusion: views that must agree on a point")
     ("weights", po::value(&options.weights), "network checkpoint (default: models/mvs2_default.pt, $MVS2_WEIGHTS)")
     ("device", po::value(&options.device)->default_value(options.device), "cpu | cuda")
@@ -133,6 +134,7 @@ int main(int argc, char** argv) {
   SetIfGiven(vm, "refine_wide", &options.refine_wide);
   SetIfGiven(vm, "refine_propagation", &options.refine_propagation);
   SetIfGiven(vm, "refine_fallback_views", &options.refine_fallback_views);
+  SetIfGiven(vm, "refine_polish", &options.refine_polish);
   SetIfGiven(vm, "min_num_pixels", &options.min_num_pixels);
   SetIfGiven(vm, "min_free_space_gb", &options.min_free_space_gb);
   if (vm.count("max_memory")) {

@@ -19,6 +19,7 @@ struct QualityPreset {
   int refine_wide = 0;        // the refinement's wide search: depths swept where the local one fails; 0 = off
   int refine_propagation = 0; // the refinement's patch-match propagation rounds; 0 = off
   int refine_fallback_views = 0;  // then the unconfirmed pixels against this many further neighbours; 0 = off
+  bool refine_polish = false;     // a last local search around the planes the propagation moved pixels to
   fusion::FusionOptions fusion;
   fusion::PointFilterOptions filters;
 };

@@ -63,6 +63,7 @@ void Pipeline::CheckOptions() {
   if (o.refine_wide) p.refine_wide = *o.refine_wide;
   if (o.refine_propagation) p.refine_propagation = *o.refine_propagation;
   if (o.refine_fallback_views) p.refine_fallback_views = *o.refine_fallback_views;
+  if (o.refine_polish) p.refine_polish = *o.refine_polish;
   if (o.min_num_pixels) p.fusion.min_num_pixels = *o.min_num_pixels;
   p.fusion.num_threads = o.num_threads;
   MVS2_CHECK(p.max_image_size == -1 || p.max_image_size >= 32,
@@ -342,7 +343,8 @@ std::vector<Pipeline::Stage> Pipeline::BuildStages(const std::string& fingerprin
                                          : "") +
                                     (p.refine_fallback_views > 0
                                          ? ", fallback " + std::to_string(p.refine_fallback_views)
-                                         : "")},
+                                         : "") +
+                                    (p.refine_polish ? ", polish" : "")},
                      {"device", options_.device},
                      {"adapt_iters", std::to_string(options_.adapt_iters)},
                      {"masks_hash", masks_hash},
