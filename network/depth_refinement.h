@@ -60,8 +60,8 @@ struct DepthRefinementOptions {
   // and normal, the same 7 depths): a neighbour's plane is taken as it was found there, not refined at this
   // pixel. On the rendered scenes of bench/run_quality_bench.sh at the default preset's other settings it raised
   // F at 0.2% (objects_ring / blocks_hemi / terrain_fwd) 0.919 / 0.719 / 0.397 -> 0.921 / 0.745 / 0.402 and at 1%
-  // by 0.001-0.004, for 0.10-0.16 s more per 640x480 view (docs/BENCHMARKS.md, "Quality"). Nothing without
-  // the propagation.
+  // by 0.001-0.004, for 0.10-0.16 s more per 640x480 view; but at the high preset dinoSparseRing (weak texture)
+  // fused 20% fewer pixels (docs/BENCHMARKS.md, "Quality"). Nothing without the propagation.
   bool polish = false;
   // The searches that look far from the network's depth, the wide one and the propagation, skip windows whose
   // grey standard deviation is below this (8-bit levels): their NCC is mostly noise (a few levels on a dark

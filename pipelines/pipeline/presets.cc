@@ -73,9 +73,10 @@ QualityPreset GetQualityPreset(const std::string& name) {
     preset.refine_wide = 96;
     preset.refine_propagation = 6;
     preset.refine_fallback_views = 4;
-    // And the polish after the propagation: 0.982 / 0.900 / 0.956 -> 0.984 / 0.904 / 0.958 at 1%, 0.919 / 0.745
-    // / 0.400 -> 0.921 / 0.763 / 0.403 at 0.2%, for 0.04-0.10 s more per view (docs/BENCHMARKS.md, "Quality").
-    preset.refine_polish = true;
+    // Not the polish (--refine_polish): on the rendered scenes 0.982 / 0.900 / 0.956 -> 0.984 / 0.904 / 0.958 at
+    // 1%, and templeSparseRing 189.8 k -> 195.5 k points inside its box, but dinoSparseRing 279.4 k -> 243.1 k,
+    // with 20% fewer pixels fused: on its weak texture the per-pixel moves are noise (docs/BENCHMARKS.md,
+    // "Quality").
     preset.fusion.min_num_pixels = 3;
   } else {
     MVS2_THROW("--quality must be fast, default or high, got '" << name << "'");
