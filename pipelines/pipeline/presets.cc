@@ -44,6 +44,11 @@ QualityPreset GetQualityPreset(const std::string& name) {
     // 0.04 s more again, within 0.06 s per view of default (docs/BENCHMARKS.md, "Quality").
     preset.refine_wide = 16;
     preset.refine_propagation = 1;
+    // The fallback of two further views, as default's (none before 2026-12-24): F at 1% on the rendered scenes
+    // 0.953 / 0.624 / 0.926 -> 0.971 / 0.702 / 0.945, for 0-0.15 s more per view there (0.76-0.87 s against
+    // default's 0.94-1.14); with 2 sweeps as well 0.980 / 0.820 / 0.953, but in 0.86-0.95 s, as slow as default on
+    // two of the three (docs/BENCHMARKS.md, "Quality").
+    preset.refine_fallback_views = 2;
     preset.fusion.min_num_pixels = 3;
   } else if (name == "default") {
     preset.max_image_size = 1600;
