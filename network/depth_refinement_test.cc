@@ -81,6 +81,13 @@ DepthMap FarWithATruePatch(const DepthMap& truth) {
   return start;
 }
 
+// The propagation's case: the slanted plane seen by three views, the two sources and FarWithATruePatch's start.
+struct PatchCase {
+  Rendered r = RenderSlantedPlane(3);
+  std::vector<RefinementView> sources{r.views.begin() + 1, r.views.end()};
+  DepthMap start = FarWithATruePatch(r.truth);
+};
+
 TEST(DepthRefinement, MovesADepthOffByAFewTenthsOfAPerCentOntoTheTexturedPlane) {
   const Rendered r = RenderSlantedPlane(3);
   const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
@@ -175,9 +182,10 @@ TEST(DepthRefinement, TheWideSearchTakesADepthThatOnlyOneSourceConfirms) {
 
 TEST(DepthRefinement, PropagationCarriesAPlaneFromAPatchOfASurfaceToTheRestOfIt) {
   // No wide search: only the propagation can carry the patch's plane.
-  const Rendered r = RenderSlantedPlane(3);
-  const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
-  const DepthMap start = FarWithATruePatch(r.truth);
+  const PatchCase patch;
+  const Rendered& r = patch.r;
+  const std::vector<RefinementView>& sources = patch.sources;
+  const DepthMap& start = patch.start;
   DepthRefinementOptions options;
   options.num_threads = 2;
   const DepthMap local = RefineDepth(r.views[0], start, sources, options);
@@ -208,9 +216,10 @@ TEST(DepthRefinement, PropagationCarriesAPlaneFromAPatchOfASurfaceToTheRestOfIt)
 }
 
 TEST(DepthRefinement, ThePolishRefinesThePlanesThePropagationCarried) {
-  const Rendered r = RenderSlantedPlane(3);
-  const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
-  const DepthMap start = FarWithATruePatch(r.truth);
+  const PatchCase patch;
+  const Rendered& r = patch.r;
+  const std::vector<RefinementView>& sources = patch.sources;
+  const DepthMap& start = patch.start;
   DepthRefinementOptions options;
   options.num_threads = 2;
   options.propagation_iterations = 4;
@@ -249,9 +258,10 @@ TEST(DepthRefinement, PropagationNeedsOnlyOneSourceThatSeesTheSurface) {
 TEST(DepthRefinement, OnlyActivePixelsMoveAndTheOthersLendThemTheirPlanes) {
   // The true patch (columns 46-51) lies outside the active pixels (columns 0-45): only its planes, lent across
   // the mask's edge, can bring the active part of the surface to its depth.
-  const Rendered r = RenderSlantedPlane(3);
-  const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
-  const DepthMap start = FarWithATruePatch(r.truth);
+  const PatchCase patch;
+  const Rendered& r = patch.r;
+  const std::vector<RefinementView>& sources = patch.sources;
+  const DepthMap& start = patch.start;
   Mask active(start.width(), start.height(), 0);
   for (int row = 0; row < start.height(); ++row) {
     for (int col = 0; col < 46; ++col) active.at(row, col) = 1;
