@@ -45,7 +45,7 @@ QualityPreset GetQualityPreset(const std::string& name) {
     preset.refine_wide = 16;
     preset.refine_propagation = 1;
     // The fallback of two further views, as default's (none before 2026-12-24): F at 1% on the rendered scenes
-    // 0.953 / 0.624 / 0.926 -> 0.971 / 0.702 / 0.945, for 0-0.15 s more per view there (0.76-0.87 s against
+    // 0.953 / 0.624 / 0.926 -> 0.971 / 0.702 / 0.945, for 0.05-0.13 s more per view there (0.81-0.85 s against
     // default's 0.94-1.14); with 2 sweeps as well 0.980 / 0.820 / 0.953, but in 0.86-0.95 s, as slow as default on
     // two of the three (docs/BENCHMARKS.md, "Quality").
     preset.refine_fallback_views = 2;
@@ -58,11 +58,12 @@ QualityPreset GetQualityPreset(const std::string& name) {
     preset.refine_wide = 48;
     // The pixels the two best neighbours leave unconfirmed refined again against the next two, and 4 sweeps
     // (were none and 2): F at 1% on the rendered scenes 0.982 / 0.852 / 0.948 -> 0.982 / 0.894 / 0.955,
-    // templeSparseRing 186.0 k -> 192.5 k points inside its box (97.2% both), dinoSparseRing 267.6 k -> 276.5 k,
-    // for 0.08-0.19 s more per view. On blocks_hemi 11% of the surface's pixels were seen by other views but by
-    // neither of the two best (0.3% of them within 1% of the truth before the fallback). Each alone: 4 sweeps
-    // 0.982 / 0.874 / 0.952, the fallback with 2 sweeps 0.981 / 0.882 / 0.954; a third refinement view (the
-    // better two of three everywhere) 0.977 / 0.853 / 0.951, slower (docs/BENCHMARKS.md, "Quality").
+    // templeSparseRing 186.0 k -> 192.5 k points inside its box (97.2% -> 97.1%), dinoSparseRing 267.6 k ->
+    // 275.7 k, for 0.15-0.20 s more per view on the rendered scenes. On blocks_hemi 11% of the surface's pixels
+    // were seen by other views but by neither of the two best (3.6% of them within 1% of the truth before the
+    // fallback, 51.9% after). Each alone: 4 sweeps 0.982 / 0.874 / 0.952, the fallback with 2 sweeps 0.981 /
+    // 0.882 / 0.954; a third refinement view (the better two of three everywhere) 0.977 / 0.853 / 0.951, slower
+    // (docs/BENCHMARKS.md, "Quality").
     preset.refine_propagation = 4;
     preset.refine_fallback_views = 2;
     preset.fusion.min_num_pixels = 3;
@@ -72,8 +73,8 @@ QualityPreset GetQualityPreset(const std::string& name) {
     preset.num_views = 0;
     // Two views and a fallback of four more, 6 sweeps (were 4 views, the better two of them everywhere, and 4
     // sweeps): F at 1% on the rendered scenes 0.980 / 0.889 / 0.955 -> 0.982 / 0.900 / 0.956, at or above
-    // default's on each, in 1.3-1.7 s per view instead of 1.6-2.7. Four views with a fallback of two and 6 sweeps
-    // gave 0.979 / 0.890 / 0.959, two and two 0.982 / 0.902 / 0.954 (docs/BENCHMARKS.md, "Quality").
+    // default's on each, in 1.2-1.7 s per view. Four views with a fallback of two and 6 sweeps gave 0.979 /
+    // 0.890 / 0.959, two and two 0.982 / 0.902 / 0.954 (docs/BENCHMARKS.md, "Quality").
     preset.refine_views = 2;
     preset.refine_wide = 96;
     preset.refine_propagation = 6;
