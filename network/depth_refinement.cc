@@ -45,6 +45,8 @@ void DepthRefinementOptions::Check() const {
              "depth refinement: search_min_window_std must not be negative, got " << search_min_window_std);
   MVS2_CHECK(std::isfinite(min_window_std) && min_window_std >= 0.0,
              "depth refinement: min_window_std must not be negative, got " << min_window_std);
+  MVS2_CHECK(std::isfinite(bilateral_sigma_color) && bilateral_sigma_color >= 0.0,
+             "depth refinement: bilateral_sigma_color must not be negative (0 = off), got " << bilateral_sigma_color);
 }
 
 std::vector<float> GreyFromRgb(const unsigned char* rgb, int width, int height) {
@@ -112,12 +114,13 @@ inline float Sample(const float* grey, int width, float u, float v, float max_x0
 }
 
 // Over the taps t < n of a window: the sums of the samples v_t of `grey` at (us[t], vs[t]), of their squares and
-// of ref[t] * v_t. Four taps at a time (tap t in partial sum t % 4, those partial sums added pairwise, then the
+// of ref[t] * v_t; with kWeighted, of weights[t] * v_t and weights[t] * v_t^2 instead of the first two. Four taps at a time (tap t in partial sum t % 4, those partial sums added pairwise, then the
 // last n % 4 taps one by one): SSE2 on x86-64, and the same operations in the same order one lane at a time
 // elsewhere. The bilinear samples are independent loads; one tap at a time they left most of the loop's time to
 // the address and weight arithmetic around them.
+template <bool kWeighted>
 SampleSums SumSamples(const float* grey, int width, int height, const float* us, const float* vs, const float* ref,
-                      int n) {
+                      const float* weights, int n) {
   const float max_x0 = static_cast<float>(width - 2), max_y0 = static_cast<float>(height - 2);
   float sum[4] = {0.0f, 0.0f, 0.0f, 0.0f}, sum_sq[4] = {0.0f, 0.0f, 0.0f, 0.0f}, cross[4] = {0.0f, 0.0f, 0.0f, 0.0f};
   int t = 0;
@@ -142,8 +145,9 @@ SampleSums SumSamples(const float* grey, int width, int height, const float* us,
     const __m128 top = _mm_add_ps(a, _mm_mul_ps(wx, _mm_sub_ps(b, a)));
     const __m128 bottom = _mm_add_ps(d, _mm_mul_ps(wx, _mm_sub_ps(e, d)));
     const __m128 value = _mm_add_ps(top, _mm_mul_ps(wy, _mm_sub_ps(bottom, top)));
-    s = _mm_add_ps(s, value);
-    ss = _mm_add_ps(ss, _mm_mul_ps(value, value));
+    const __m128 weighted = kWeighted ? _mm_mul_ps(_mm_loadu_ps(weights + t), value) : value;
+    s = _mm_add_ps(s, weighted);
+    ss = _mm_add_ps(ss, _mm_mul_ps(weighted, value));
     c = _mm_add_ps(c, _mm_mul_ps(_mm_loadu_ps(ref + t), value));
   }
   _mm_storeu_ps(sum, s);
@@ -153,8 +157,9 @@ SampleSums SumSamples(const float* grey, int width, int height, const float* us,
   for (; t + 4 <= n; t += 4) {
     for (int j = 0; j < 4; ++j) {
       const float value = Sample(grey, width, us[t + j], vs[t + j], max_x0, max_y0);
-      sum[j] += value;
-      sum_sq[j] += value * value;
+      const float weighted = kWeighted ? weights[t + j] * value : value;
+      sum[j] += weighted;
+      sum_sq[j] += weighted * value;
       cross[j] += ref[t + j] * value;
     }
   }
@@ -165,8 +170,9 @@ SampleSums SumSamples(const float* grey, int width, int height, const float* us,
   out.cross = (cross[0] + cross[1]) + (cross[2] + cross[3]);
   for (; t < n; ++t) {
     const float value = Sample(grey, width, us[t], vs[t], max_x0, max_y0);
-    out.sum += value;
-    out.sum_sq += value * value;
+    const float weighted = kWeighted ? weights[t] * value : value;
+    out.sum += weighted;
+    out.sum_sq += weighted * value;
     out.cross += ref[t] * value;
   }
   return out;
@@ -235,13 +241,20 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
   // it only has to find the neighbourhood of the depth, which the local search then scores in full.
   struct Window {
     std::vector<Eigen::Vector2i> taps;
+    std::vector<float> spatial;  // the bilateral weight's spatial factor of each tap
     std::array<int, 4> corners;
     int size = 0;
   };
-  auto make_window = [](int radius, int step) {
+  const bool bilateral = options.bilateral_sigma_color > 0.0;
+  auto make_window = [&](int radius, int step) {
     Window w;
-    for (int dy = -radius; dy <= radius; dy += step)
-      for (int dx = -radius; dx <= radius; dx += step) w.taps.emplace_back(dx, dy);
+    const double sigma_spatial = options.window_radius;
+    for (int dy = -radius; dy <= radius; dy += step) {
+      for (int dx = -radius; dx <= radius; dx += step) {
+        w.taps.emplace_back(dx, dy);
+        w.spatial.push_back(static_cast<float>(std::exp(-(dx * dx + dy * dy) / (2.0 * sigma_spatial * sigma_spatial))));
+      }
+    }
     w.size = static_cast<int>(w.taps.size());
     const int per_row = 2 * radius / step + 1;
     w.corners = {0, per_row - 1, w.size - per_row, w.size - 1};
@@ -264,6 +277,12 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     wide_depths[k] = static_cast<float>(1.0 / ((1.0 - a) / reference.depth_min + a / reference.depth_max));
   }
   const int max_k = std::max({K, options.wide_hypotheses, kMaxPlanesTried});
+  // The bilateral weight's grey factor by the grey difference to the centre, rounded to a level.
+  std::array<float, 256> grey_weight{};
+  for (int level = 0; level < 256 && bilateral; ++level) {
+    const double sigma = options.bilateral_sigma_color;
+    grey_weight[level] = static_cast<float>(std::exp(-level * level / (2.0 * sigma * sigma)));
+  }
   const bool single_source_wide = options.wide_single_min_ncc < 1.0;
 
   std::vector<std::array<size_t, 7>> row_stats(height, std::array<size_t, 7>{});
@@ -294,14 +313,16 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     int row = static_cast<int>(row_index);  // the propagation's column sweeps move it
     // pixels, refined, flat, low score, range edge, found by the wide search, polished
     std::array<size_t, 7>& counts = row_stats[row];
-    std::vector<float> ref_values(num_taps);
+    std::vector<float> ref_values(num_taps), tap_weights(num_taps);
     std::vector<Eigen::Vector3f> tap_points(num_taps);
     std::vector<float> tap_depths(num_taps);
     std::vector<float> ax(num_taps), ay(num_taps), az(num_taps);
     std::vector<float> us(num_taps), vs(num_taps), scales(max_k);
     std::vector<float> plane_scales(static_cast<size_t>(num_taps) * kMaxPlanesTried);
     std::vector<float> scores(static_cast<size_t>(num_sources) * max_k), aggregated(max_k), valid_scores;
-    float var = 0.0f;
+    // The reference window's sum of squared deviations from its mean (its texture), and the same weighted as
+    // the NCC weighs its taps (ncc_var; var without the bilateral weights).
+    float var = 0.0f, ncc_var = 0.0f;
     const Window* w = &fine;
     bool strict = false;
 
@@ -375,9 +396,14 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
             vs[t] = std::max(0.0f, std::min(max_v, (st * ay[t] + by) * inv_z));
           }
           // ref_values are centred, so `cross` is the covariance's sum.
-          const SampleSums sums = SumSamples(g.grey, g.width, g.height, us.data(), vs.data(), ref_values.data(), w->size);
+          // With the bilateral weights (normalized to sum to the window's size), ref_values are weighted too.
+          const SampleSums sums =
+              bilateral ? SumSamples<true>(g.grey, g.width, g.height, us.data(), vs.data(), ref_values.data(),
+                                           tap_weights.data(), w->size)
+                        : SumSamples<false>(g.grey, g.width, g.height, us.data(), vs.data(), ref_values.data(),
+                                            nullptr, w->size);
           const float src_var = sums.sum_sq - sums.sum * sums.sum / w->size;
-          score = src_var > 1e-3f ? sums.cross / std::sqrt(var * src_var) : 0.0f;
+          score = src_var > 1e-3f ? sums.cross / std::sqrt(ncc_var * src_var) : 0.0f;
         }
       }
       // The wide search (strict) needs two sources to agree: one source alone finds a match somewhere along a
@@ -449,11 +475,33 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       }
       mean /= w->size;
       float sum_sq = 0.0f;
-      for (int t = 0; t < w->size; ++t) {
-        ref_values[t] -= mean;
-        sum_sq += ref_values[t] * ref_values[t];
-      }
+      for (int t = 0; t < w->size; ++t) sum_sq += (ref_values[t] - mean) * (ref_values[t] - mean);
       var = sum_sq;
+      if (!bilateral) {
+        for (int t = 0; t < w->size; ++t) ref_values[t] -= mean;
+        ncc_var = var;
+        return var / w->size >= min_var;
+      }
+      // The bilateral weights, normalized to sum to w->size; ref_values the weighted deviations from the
+      // weighted mean, so that their products with the source's samples sum to the weighted covariance.
+      const float centre = reference.grey[static_cast<size_t>(row) * width + col];
+      float weight_sum = 0.0f, weighted_mean = 0.0f;
+      for (int t = 0; t < w->size; ++t) {
+        const int level = std::min(255, static_cast<int>(std::abs(ref_values[t] - centre) + 0.5f));
+        tap_weights[t] = w->spatial[t] * grey_weight[level];
+        weight_sum += tap_weights[t];
+        weighted_mean += tap_weights[t] * ref_values[t];
+      }
+      weighted_mean /= weight_sum;
+      const float normalize = w->size / weight_sum;
+      float weighted_sq = 0.0f;
+      for (int t = 0; t < w->size; ++t) {
+        tap_weights[t] *= normalize;
+        const float deviation = ref_values[t] - weighted_mean;
+        ref_values[t] = tap_weights[t] * deviation;
+        weighted_sq += ref_values[t] * deviation;
+      }
+      ncc_var = weighted_sq;
       return var / w->size >= min_var;
     };
 

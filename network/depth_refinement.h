@@ -70,6 +70,13 @@ struct DepthRefinementOptions {
   // points inside it, and saved a tenth of the refinement's time; the rendered scenes did not change (their
   // windows have more texture).
   double search_min_window_std = 4.0;
+  // Bilateral NCC, as colmap's and gipuma's patch-match score: each tap of the reference window weighs
+  // exp(-dg^2 / (2 sigma_color^2) - dx^2 / (2 sigma_spatial^2)), dg its grey level's difference to the centre
+  // pixel's (8-bit levels) and dx its distance to it (pixels; sigma_spatial = window_radius), in the means, the
+  // variances and the covariance. Where a window straddles an occlusion edge, the taps of the other surface
+  // then weigh little, so the pixel's own surface decides its depth instead of the one in front of it.
+  // 0 = plain NCC (every tap alike).
+  double bilateral_sigma_color = 0.0;
   // LibTorch-free worker threads (-1 = all cores).
   int num_threads = -1;
 

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -29,10 +30,11 @@ struct Rendered {
   DepthMap truth;                     // the reference's exact depth
 };
 
-// The middle camera of a row is the reference (views[0]), so that the sources lie on both sides.
-Rendered RenderSlantedPlane(int num_views) {
-  const test::SyntheticScene scene = test::SlantedPlaneScene();
-  const auto cameras = test::CameraRow(num_views, 96, 72, 0.7);
+// The middle camera of a row is the reference (views[0]), so that the sources lie on both sides. Surfaces nearer
+// than near_depth have their grey levels scaled by near_gain in every view (a darker object).
+Rendered RenderRow(const test::SyntheticScene& scene, int num_views, int width, int height, float near_depth = 0.0f,
+                   float near_gain = 1.0f) {
+  const auto cameras = test::CameraRow(num_views, width, height, 0.7);
   Rendered out;
   const int reference = num_views / 2;
   for (int k = 0; k < num_views; ++k) {
@@ -43,6 +45,10 @@ Rendered RenderSlantedPlane(int num_views) {
     r.camera = MapConventionCamera(view.view.camera);
     r.pose = view.view.pose;
     r.grey = GreyFromRgb(view.rgb.data().data(), view.rgb.width(), view.rgb.height());
+    for (size_t i = 0; i < r.grey.size(); ++i) {
+      const float d = view.depth.data()[i];
+      if (d > 0.0f && d < near_depth) r.grey[i] = std::round(r.grey[i] * near_gain);
+    }
     r.depth_min = 3.0;
     r.depth_max = 8.0;
     if (k == 0) out.truth = view.depth;
@@ -50,6 +56,8 @@ Rendered RenderSlantedPlane(int num_views) {
   }
   return out;
 }
+
+Rendered RenderSlantedPlane(int num_views) { return RenderRow(test::SlantedPlaneScene(), num_views, 96, 72); }
 
 // Fraction of the pixels with a true depth and a full window whose depth is within `tolerance` (relative).
 double FractionWithin(const DepthMap& depth, const DepthMap& truth, double tolerance, int margin) {
@@ -104,6 +112,44 @@ TEST(DepthRefinement, MovesADepthOffByAFewTenthsOfAPerCentOntoTheTexturedPlane) 
     // Every pixel with a full window (4 pixels from the border) but a few.
     EXPECT_GT(stats.refined, (96 - 8) * (72 - 8) * 9 / 10);
     EXPECT_EQ(stats.wide, 0u);
+  }
+}
+
+TEST(DepthRefinement, TheBilateralScoreKeepsThePixelsBesideAnOcclusionEdgeOnTheirOwnSurface) {
+  // A darker box in front of a plane, both finely textured. Beside the box's outline a window also holds the
+  // other surface, which moves differently between the views: plain NCC then scores the pixel's own depth low
+  // and keeps the start, or takes the other surface's.
+  test::SyntheticScene scene = test::BoxScene();
+  scene.texture_scale = 4.0;
+  const Rendered r = RenderRow(scene, 3, 160, 120, 5.0f, 0.5f);
+  const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
+  // The pixels whose window crosses the outline: a depth step of more than 10% within 4 pixels.
+  const int width = r.truth.width(), height = r.truth.height();
+  DepthMap edge_truth(width, height, 0.0f);
+  for (int row = 4; row < height - 4; ++row) {
+    for (int col = 4; col < width - 4; ++col) {
+      const float t = r.truth.at(row, col);
+      bool edge = false;
+      for (int dy = -4; dy <= 4 && !edge; ++dy)
+        for (int dx = -4; dx <= 4 && !edge; ++dx) edge = std::abs(r.truth.at(row + dy, col + dx) - t) > 0.1f * t;
+      if (edge) edge_truth.at(row, col) = t;
+    }
+  }
+  const DepthMap start = Scaled(r.truth, 1.006f);
+  DepthRefinementOptions options;
+  options.num_threads = 2;
+  const DepthMap plain = RefineDepth(r.views[0], start, sources, options);
+  const double plain_edge = FractionWithin(plain, edge_truth, 0.004, 4);
+  const double plain_all = FractionWithin(plain, r.truth, 0.004, 4);
+  EXPECT_GT(plain_all, 0.9);
+  // Within 0.4% beside the outline: 0.14 with plain NCC, 0.26 with sigma_color 51 (colmap's 0.2) and 0.20 with
+  // 80 (the presets'), the narrower weight the more; many of these pixels are hidden in one source or both.
+  // Elsewhere at least as good.
+  for (const auto& [sigma, gain] : {std::pair<double, double>{51.0, 1.6}, std::pair<double, double>{80.0, 1.3}}) {
+    options.bilateral_sigma_color = sigma;
+    const DepthMap bilateral = RefineDepth(r.views[0], start, sources, options);
+    EXPECT_GT(FractionWithin(bilateral, edge_truth, 0.004, 4), gain * plain_edge) << "sigma " << sigma;
+    EXPECT_GE(FractionWithin(bilateral, r.truth, 0.004, 4), plain_all) << "sigma " << sigma;
   }
 }
 
@@ -346,6 +392,8 @@ TEST(DepthRefinement, RejectsOptionsOutsideTheirRanges) {
   check([](DepthRefinementOptions* o) { o->propagation_iterations = -1; });
   check([](DepthRefinementOptions* o) { o->propagation_iterations = 17; });
   check([](DepthRefinementOptions* o) { o->search_min_window_std = -1.0; });
+  check([](DepthRefinementOptions* o) { o->bilateral_sigma_color = -1.0; });
+  check([](DepthRefinementOptions* o) { o->bilateral_sigma_color = INFINITY; });
   DepthRefinementOptions ok;
   EXPECT_NO_THROW(ok.Check());
   // The wide search needs the reference's depth range.

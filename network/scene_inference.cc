@@ -112,6 +112,8 @@ class DepthCache {
     if (entries_.size() > capacity_) entries_.pop_back();
     return entries_.front().second;
   }
+  // Room for at least n maps (a reference and the neighbours it is checked against).
+  void Reserve(size_t n) { capacity_ = std::max(capacity_, n); }
 
  private:
   const DepthLoader& loader_;
@@ -130,6 +132,9 @@ void SceneInferenceOptions::Check() const {
   MVS2_CHECK(feature_cache_bytes >= -1,
              "SceneInferenceOptions.feature_cache_bytes must be -1 (auto) or >= 0, got " << feature_cache_bytes);
   MVS2_CHECK(plane_chunk >= 0, "SceneInferenceOptions.plane_chunk must be >= 0, got " << plane_chunk);
+  MVS2_CHECK(filter_views >= -1,
+             "SceneInferenceOptions.filter_views must be -1 (all neighbours), 0 (the sources) or more, got "
+                 << filter_views);
   consistency.Check();
 }
 
@@ -174,6 +179,14 @@ const SceneInferenceStats& SceneInference::stats() const { return impl_->stats; 
 
 std::vector<int> SceneInference::SourcesOf(const View& view) const {
   const size_t n = std::min(view.neighbors.size(), static_cast<size_t>(impl_->options.num_views));
+  return std::vector<int>(view.neighbors.begin(), view.neighbors.begin() + n);
+}
+
+std::vector<int> SceneInference::FilterSourcesOf(const View& view) const {
+  const int wanted = impl_->options.filter_views;
+  const size_t n = wanted < 0 ? view.neighbors.size()
+                              : std::min(view.neighbors.size(),
+                                         static_cast<size_t>(std::max(wanted, impl_->options.num_views)));
   return std::vector<int>(view.neighbors.begin(), view.neighbors.begin() + n);
 }
 
@@ -328,71 +341,49 @@ void SceneInference::FilterGeometric(const ViewSet& views, const std::vector<int
   }
   for (const int ref : references) {
     const View& view = views[ref];
+    const std::vector<int> checked = FilterSourcesOf(view);
+    cache.Reserve(checked.size() + 1);
     const DepthMap raw = cache.Get(ref);
     MVS2_CHECK(!raw.empty(), "geometric filter: view '" << view.name << "' has no raw depth map");
     MVS2_CHECK(raw.width() == view.camera.width() && raw.height() == view.camera.height(),
                "geometric filter: depth map of view '" << view.name << "' is " << raw.width() << "x" << raw.height()
                                                        << ", its camera " << view.camera.ToString());
-    // The neighbourhood, every map padded (bottom/right, zero = no depth) to one size: the padding never
-    // passes the check, so the result equals a check at each map's own size.
-    std::vector<int> members = {ref};
-    std::vector<DepthMap> maps = {raw};
-    for (const int s : SourcesOf(view)) {
+    GeometricViewDepth result;
+    const int w = raw.width(), h = raw.height();
+    ConsistencyOptions consistency = impl.options.consistency;
+    consistency.min_consistent_views = std::min(consistency.min_consistent_views, static_cast<int>(checked.size()));
+    const torch::Tensor d0 = MapTensor(raw);  // (h, w)
+    torch::Tensor count = torch::zeros({h, w});
+    // One source at a time, the pair's maps padded (bottom/right, zero = no depth) to one size: the padding never
+    // passes the check, so the result equals a check at each map's own size, and the memory is that of a pair.
+    for (const int s : checked) {
       const DepthMap& d = cache.Get(s);
       if (d.empty()) continue;
       MVS2_CHECK(d.width() == views[s].camera.width() && d.height() == views[s].camera.height(),
                  "geometric filter: depth map of view '" << views[s].name << "' is " << d.width() << "x"
                                                          << d.height() << ", its camera "
                                                          << views[s].camera.ToString());
-      members.push_back(s);
-      maps.push_back(d);
+      const int W = std::max(w, d.width()), H = std::max(h, d.height());
+      const torch::Tensor depth =
+          torch::stack({torch::constant_pad_nd(d0, {0, W - w, 0, H - h}, 0.0).unsqueeze(0),
+                        torch::constant_pad_nd(MapTensor(d), {0, W - d.width(), 0, H - d.height()}, 0.0).unsqueeze(0)});
+      const torch::Tensor K = torch::stack({MapConventionIntrinsics(view.camera), MapConventionIntrinsics(views[s].camera)});
+      const torch::Tensor T = torch::stack({PoseTensor(view.pose), PoseTensor(views[s].pose)});
+      const torch::Tensor pairs = torch::tensor({0.0f, 1.0f, 0.0f, 0.0f}).view({2, 2});
+      const ConsistencyResult c = CrossViewConsistency(depth.to(device), K.to(device), T.to(device), consistency, pairs);
+      const torch::Tensor consistent = c.consistent[0][1].slice(0, 0, h).slice(1, 0, w).cpu().contiguous();
+      count += consistent;
+      Mask mask(w, h);
+      const torch::Tensor m = consistent.to(torch::kUInt8).contiguous();
+      std::copy(m.data_ptr<uint8_t>(), m.data_ptr<uint8_t>() + static_cast<size_t>(w) * h, mask.data().begin());
+      result.sources.push_back(s);
+      result.consistent_with.push_back(std::move(mask));
     }
-    int W = 0, H = 0;
-    for (const DepthMap& m : maps) {
-      W = std::max(W, m.width());
-      H = std::max(H, m.height());
-    }
-    const int64_t N = static_cast<int64_t>(members.size());
-    std::vector<torch::Tensor> depth, K, T;
-    for (int64_t k = 0; k < N; ++k) {
-      const torch::Tensor m = MapTensor(maps[k]);
-      depth.push_back(torch::constant_pad_nd(m, {0, W - maps[k].width(), 0, H - maps[k].height()}, 0.0).unsqueeze(0));
-      K.push_back(MapConventionIntrinsics(views[members[k]].camera));
-      T.push_back(PoseTensor(views[members[k]].pose));
-    }
-    GeometricViewDepth result;
-    const int w = raw.width(), h = raw.height();
-    ConsistencyOptions consistency = impl.options.consistency;
-    consistency.min_consistent_views =
-        std::min(consistency.min_consistent_views, static_cast<int>(SourcesOf(view).size()));
-    result.sources.assign(members.begin() + 1, members.end());
-    if (N == 1) {
-      // No source to check against: only a filter that asks for none keeps the depth.
-      const bool keep = consistency.min_consistent_views == 0;
-      result.depth = keep ? raw : DepthMap(w, h, 0.0f);
-      result.consistent_views = DepthMap(w, h, 0.0f);
-      result.occlusion = DepthMap(w, h, 0.0f);
-      if (!keep) {
-        for (size_t p = 0; p < raw.data().size(); ++p) result.occlusion.data()[p] = raw.data()[p] > 0 ? 1.0f : 0.0f;
-      }
-    } else {
-      torch::Tensor pairs = torch::zeros({N, N});
-      pairs[0].slice(0, 1, N).fill_(1.0f);
-      const ConsistencyResult c = CrossViewConsistency(torch::stack(depth).to(device), torch::stack(K).to(device),
-                                                       torch::stack(T).to(device), consistency, pairs);
-      const torch::Tensor valid = c.valid[0].slice(0, 0, h).slice(1, 0, w).cpu();
-      const torch::Tensor d0 = depth[0][0].slice(0, 0, h).slice(1, 0, w);
-      result.depth = TensorToMap(d0 * valid);
-      result.occlusion = TensorToMap((d0 > 0).to(torch::kFloat) * (1.0 - valid));
-      result.consistent_views = TensorToMap(c.count[0].slice(0, 0, h).slice(1, 0, w));
-      const torch::Tensor per_source = c.consistent[0].slice(1, 0, h).slice(2, 0, w).cpu().to(torch::kUInt8).contiguous();
-      for (int64_t k = 1; k < N; ++k) {
-        Mask mask(w, h);
-        const torch::Tensor m = per_source[k].contiguous();
-        std::copy(m.data_ptr<uint8_t>(), m.data_ptr<uint8_t>() + static_cast<size_t>(w) * h, mask.data().begin());
-        result.consistent_with.push_back(std::move(mask));
-      }
-    }
+    const torch::Tensor has_depth = d0 > 0;
+    const torch::Tensor valid = ((count >= consistency.min_consistent_views) & has_depth).to(torch::kFloat);
+    result.depth = TensorToMap(d0 * valid);
+    result.occlusion = TensorToMap(has_depth.to(torch::kFloat) * (1.0 - valid));
+    result.consistent_views = TensorToMap(count);
     sink(ref, std::move(result));
     if (progress) progress->Step(view.name);
   }

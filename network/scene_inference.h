@@ -46,6 +46,11 @@ struct SceneInferenceOptions {
   int plane_chunk = 0;
   // The geometric filter of the second pass, against the reference's sources.
   ConsistencyOptions consistency;
+  // The neighbours the geometric filter checks a reference against: the first filter_views of View::neighbors,
+  // never fewer than its sources; 0 = its sources only; -1 = every neighbour (COLMAP checks against every source
+  // image of patch-match.cfg). A surface that only two views see correctly, one of them not among the other's
+  // network sources, is otherwise filtered out of both.
+  int filter_views = 0;
   // Progress lines ("[i/N] ... elapsed, eta") to `log` (std::cout when null).
   bool verbose = true;
   std::ostream* log = nullptr;
@@ -100,9 +105,9 @@ class SceneInference {
   void PredictRaw(const ViewSet& views, const std::vector<int>& references, const ImageLoader& images,
                   const std::function<void(int view, RawViewDepth&& result)>& sink);
 
-  // Pass 2: the geometric filter of each reference against the raw depths of its first num_views neighbours
-  // (those `raw_depths` has), keeping at most one neighbourhood of maps in memory. A pixel passes with at least
-  // min(consistency.min_consistent_views, SourcesOf(view).size()) consistent sources: as COLMAP caps its
+  // Pass 2: the geometric filter of each reference against the raw depths of FilterSourcesOf(view) (those
+  // `raw_depths` has), one source at a time, keeping at most one neighbourhood of maps in memory. A pixel passes
+  // with at least min(consistency.min_consistent_views, FilterSourcesOf(view).size()) consistent sources: as COLMAP caps its
   // filter_min_num_consistent, a reference with fewer sources than asked for is judged by all it has; 0 keeps
   // every pixel with depth (nothing filtered).
   void FilterGeometric(const ViewSet& views, const std::vector<int>& references, const DepthLoader& raw_depths,
@@ -117,6 +122,8 @@ class SceneInference {
   const SceneInferenceStats& stats() const;
   // The sources of a reference: its first num_views neighbours.
   std::vector<int> SourcesOf(const View& view) const;
+  // The neighbours its geometric filter checks it against (filter_views): SourcesOf(view) and perhaps more.
+  std::vector<int> FilterSourcesOf(const View& view) const;
 
  private:
   struct Impl;

@@ -241,6 +241,27 @@ TEST_F(SceneInferenceTest, GeometricFilterKeepsConsistentDepthAndFlagsAWrongNeig
   size_t wrong_kept = 0;
   for (float z : wrong[2].depth.data()) wrong_kept += z > 0 ? 1 : 0;
   EXPECT_LT(wrong_kept, with_depth / 50) << wrong_kept << " of " << with_depth;
+  // Checked against further neighbours too (filter_views), the views 0 and 4, whose depths are still exact, keep
+  // what they see; never against fewer than the sources.
+  auto filter_against = [&](int filter_views) {
+    SceneInferenceOptions options = Options();
+    options.filter_views = filter_views;
+    SceneInference wider(options);
+    GeometricViewDepth out;
+    wider.FilterGeometric(views_, {2}, [&](int v) { return depths[v]; },
+                          [&](int, GeometricViewDepth&& g) { out = std::move(g); });
+    return out;
+  };
+  const GeometricViewDepth all = filter_against(-1);
+  EXPECT_EQ(all.sources, (std::vector<int>{1, 3, 0, 4}));
+  EXPECT_GT(all.depth.CountValid(), with_depth * 7 / 10) << all.depth.CountValid() << " of " << with_depth;
+  const GeometricViewDepth three = filter_against(3);
+  EXPECT_EQ(three.sources, (std::vector<int>{1, 3, 0}));
+  EXPECT_GT(three.depth.CountValid(), wrong_kept + with_depth / 4);
+  EXPECT_LT(three.depth.CountValid(), all.depth.CountValid());
+  EXPECT_EQ(filter_against(1).sources, (std::vector<int>{1, 3}));
+  EXPECT_EQ(filter_against(1).depth.data(), wrong[2].depth.data());
+  EXPECT_THROW(filter_against(-2), Error);
   // A neighbour without a map is left out; with none left, every pixel with depth fails.
   std::map<int, GeometricViewDepth> alone;
   inference.FilterGeometric(views_, {2}, [&](int v) { return v == 2 ? depths[v] : DepthMap(); },

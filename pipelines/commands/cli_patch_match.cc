@@ -145,6 +145,8 @@ int RunPatchMatchStereoCommand(int argc, char** argv) {
   own.add_options()
     ("num_depths", po::value(&options.num_depths)->default_value(options.num_depths), "depth planes; 0 = the checkpoint's")
     ("num_views", po::value(&options.num_views)->default_value(options.num_views), "source views per reference; 0 = the checkpoint's group size minus one")
+    ("filter_views", po::value(&options.filter_views)->default_value(options.filter_views),
+     "neighbours the geometric filter checks each reference against (never fewer than its sources); 0 = its sources, -1 = all")
     ("weights", po::value(&options.weights), "network checkpoint (default: network/default_weights.h)")
     ("device", po::value(&options.device)->default_value(options.device), "cpu | cuda | cuda:K")
     ("num_threads", po::value(&options.num_threads)->default_value(options.num_threads), "-1 = all cores")
@@ -163,6 +165,8 @@ int RunPatchMatchStereoCommand(int argc, char** argv) {
      "then refine the pixels the first refine_views neighbours leave unconfirmed against this many more (0 = off)")
     ("refine_polish", po::value(&options.refine_polish)->default_value(options.refine_polish),
      "after the propagation, a last local search around every plane it moved a pixel to (0 | 1)")
+    ("refine_bilateral", po::value(&options.refine_bilateral)->default_value(options.refine_bilateral),
+     "the refinement's bilateral NCC: sigma of its grey weight, 8-bit levels (0 = plain NCC)")
     ("mask_path", po::value(&options.mask_path),
      "masks MASK_PATH/NAME.png of the workspace images (zero = no depth), as --StereoFusion.mask_path")
     ("image_list", po::value(&options.image_list),

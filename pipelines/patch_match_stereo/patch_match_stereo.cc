@@ -87,6 +87,9 @@ void PatchMatchStereoOptions::Check() const {
              "patch_match_stereo: --num_depths must be 0 (the checkpoint's) or at least 2, got " << num_depths);
   MVS2_CHECK(num_views >= 0, "patch_match_stereo: --num_views must be 0 (the checkpoint's) or at least 1, got "
                                  << num_views);
+  MVS2_CHECK(filter_views >= -1,
+             "patch_match_stereo: --filter_views must be -1 (every neighbour), 0 (the sources) or more, got "
+                 << filter_views);
   MVS2_CHECK(adapt_iters >= 0, "patch_match_stereo: --adapt_iters must not be negative, got " << adapt_iters);
   MVS2_CHECK(refine_views >= 0 && refine_views <= 16,
              "patch_match_stereo: --refine_views must be in [0, 16] (0 = no refinement), got " << refine_views);
@@ -96,6 +99,8 @@ void PatchMatchStereoOptions::Check() const {
              "patch_match_stereo: --refine_propagation must be in [0, 16] (0 = off), got " << refine_propagation);
   MVS2_CHECK(refine_fallback_views >= 0 && refine_fallback_views <= 16,
              "patch_match_stereo: --refine_fallback_views must be in [0, 16] (0 = off), got " << refine_fallback_views);
+  MVS2_CHECK(std::isfinite(refine_bilateral) && refine_bilateral >= 0.0 && refine_bilateral <= 255.0,
+             "patch_match_stereo: --refine_bilateral must be in [0, 255] grey levels (0 = off), got " << refine_bilateral);
   MVS2_CHECK(num_threads == -1 || num_threads >= 1,
              "patch_match_stereo: --num_threads must be -1 (all cores) or at least 1, got " << num_threads);
   MVS2_CHECK(!memory_budget_gb || std::isfinite(*memory_budget_gb),
@@ -392,6 +397,7 @@ DepthMap RefineAgainstNeighbours(const ViewSet& views, int v, const DepthMap& de
   refine.wide_hypotheses = options.refine_wide;
   refine.propagation_iterations = options.refine_propagation;
   refine.polish = options.refine_polish;
+  refine.bilateral_sigma_color = options.refine_bilateral;
   const size_t first = static_cast<size_t>(options.refine_views);
   const bool fallback = options.refine_fallback_views > 0 && neighbors.size() > first;
   DepthMap scores;
@@ -704,6 +710,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
       network_key << " propagation " << options.refine_propagation << " better_half";
     }
     if (options.refine_polish && options.refine_propagation > 0) network_key << " polish";
+    if (options.refine_bilateral > 0.0) network_key << " bilateral " << FormatExact(options.refine_bilateral);
     if (options.refine_fallback_views > 0) {
       network_key << " fallback " << options.refine_fallback_views << " below " << FormatExact(kRefineFallbackBelow);
     }
@@ -720,6 +727,8 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
   const network::ConsistencyOptions& c = settings.consistency;
   filter_key << FormatExact(c.depth_tau) << " " << FormatExact(c.pixel_tau) << " " << c.bilinear << " "
              << c.min_consistent_views << " " << FormatExact(c.min_triangulation_angle_deg) << " graph " << write_graph;
+  // Only when set, so that maps filtered against the sources alone keep their keys.
+  if (options.filter_views != 0) filter_key << " against " << options.filter_views;
   std::vector<std::string> geometric_keys(views.size());
   for (const int v : references) {
     std::string key = filter_key.str() + "|" + raw_keys[v];
@@ -793,6 +802,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
     inference_options.num_threads = options.num_threads;
     inference_options.num_depths = options.num_depths;
     inference_options.num_views = options.num_views;
+    inference_options.filter_views = options.filter_views;
     inference_options.memory_budget_gb = settings.memory_budget_gb;
     inference_options.consistency = settings.consistency;
     inference_options.verbose = options.verbose;

@@ -101,6 +101,10 @@ struct PatchMatchStereoOptions {
   // Source views per reference (its best neighbours from the view selection / patch-match.cfg); 0 = the
   // checkpoint's group size minus one (2 for the shipped weights, which more sources make worse).
   int num_views = 0;
+  // The neighbours the geometric filter checks each reference against (network::SceneInferenceOptions::
+  // filter_views): the first N of its neighbours, never fewer than its sources; 0 = its sources only; -1 = all
+  // of them, as COLMAP checks against every source image of patch-match.cfg.
+  int filter_views = 0;
   // Checkpoint; empty = the default weights (network/default_weights.h).
   std::string weights;
   std::string device = "cpu";
@@ -128,6 +132,9 @@ struct PatchMatchStereoOptions {
   // After the propagation, a last local search around every plane it moved a pixel to
   // (DepthRefinementOptions::polish). Nothing without refine_propagation.
   bool refine_polish = false;
+  // The refinement's bilateral NCC: sigma of its grey weight, 8-bit levels
+  // (DepthRefinementOptions::bilateral_sigma_color); 0 = plain NCC.
+  double refine_bilateral = 0.0;
   // Masks of the workspace images, MASK_PATH/NAME.png as COLMAP's --StereoFusion.mask_path names them (zero =
   // excluded; resized with nearest neighbour to the map size): masked pixels get no depth and no confidence in
   // the maps computed by this run, so the geometric pass and fusion never see them. A missing mask is an error

@@ -47,11 +47,13 @@ PatchMatchStereoOptions Pipeline::DepthSettings() const {
   pms.geom_consistency = true;
   pms.num_depths = settings_.preset.num_depths;
   pms.num_views = settings_.preset.num_views;
+  pms.filter_views = settings_.preset.filter_views;
   pms.refine_views = settings_.preset.refine_views;
   pms.refine_wide = settings_.preset.refine_wide;
   pms.refine_propagation = settings_.preset.refine_propagation;
   pms.refine_fallback_views = settings_.preset.refine_fallback_views;
   pms.refine_polish = settings_.preset.refine_polish;
+  pms.refine_bilateral = settings_.preset.refine_bilateral;
   pms.weights = settings_.weights;
   pms.device = options_.device;
   pms.num_threads = options_.num_threads;

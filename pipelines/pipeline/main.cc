@@ -51,11 +51,13 @@ int main(int argc, char** argv) {
     ("max_image_size", po::value<int>(), "longest image side for depth (undistorter downscales); -1 = keep")
     ("num_depths", po::value<int>(), "depth planes of the network")
     ("num_views", po::value<int>(), "source views per reference image; 0 = the weights' group size minus one (the presets' choice)")
+    ("filter_views", po::value<int>(), "neighbours the geometric filter checks each depth map against (never fewer than its sources); 0 = its sources, -1 = all")
     ("refine_views", po::value<int>(), "photometric refinement of the network's depth at full resolution against this many neighbours; 0 = off (also the wide search)")
     ("refine_wide", po::value<int>(), "the refinement's wide search where the network's depth is not confirmed: depths swept; 0 = off")
     ("refine_propagation", po::value<int>(), "the refinement's patch-match propagation: sweeps in which each pixel tries its neighbours' planes; 0 = off")
     ("refine_fallback_views", po::value<int>(), "then the refinement of the pixels its first neighbours leave unconfirmed against this many more; 0 = off")
     ("refine_polish", po::value<bool>(), "after the propagation, a last local search around every plane it moved a pixel to: 0 | 1")
+    ("refine_bilateral", po::value<double>(), "the refinement's bilateral NCC: sigma of its grey weight, 8-bit levels; 0 = plain NCC")
     ("min_num_pixels", po::value<int>(), "fusion: views that must agree on a point")
     ("weights", po::value(&options.weights), "network checkpoint (default: models/mvs2_default.pt, $MVS2_WEIGHTS)")
     ("device", po::value(&options.device)->default_value(options.device), "cpu | cuda")
@@ -130,11 +132,13 @@ int main(int argc, char** argv) {
   SetIfGiven(vm, "max_image_size", &options.max_image_size);
   SetIfGiven(vm, "num_depths", &options.num_depths);
   SetIfGiven(vm, "num_views", &options.num_views);
+  SetIfGiven(vm, "filter_views", &options.filter_views);
   SetIfGiven(vm, "refine_views", &options.refine_views);
   SetIfGiven(vm, "refine_wide", &options.refine_wide);
   SetIfGiven(vm, "refine_propagation", &options.refine_propagation);
   SetIfGiven(vm, "refine_fallback_views", &options.refine_fallback_views);
   SetIfGiven(vm, "refine_polish", &options.refine_polish);
+  SetIfGiven(vm, "refine_bilateral", &options.refine_bilateral);
   SetIfGiven(vm, "min_num_pixels", &options.min_num_pixels);
   SetIfGiven(vm, "min_free_space_gb", &options.min_free_space_gb);
   if (vm.count("max_memory")) {

@@ -39,6 +39,8 @@ struct PipelineOptions {
   std::optional<int> refine_propagation;
   std::optional<int> refine_fallback_views;
   std::optional<bool> refine_polish;
+  std::optional<int> filter_views;
+  std::optional<double> refine_bilateral;
   std::optional<int> min_num_pixels;  // fusion: views that must agree on a point
 
   // Network checkpoint; empty = network::DefaultWeightsPath().

@@ -59,11 +59,13 @@ void Pipeline::CheckOptions() {
   if (o.max_image_size) p.max_image_size = *o.max_image_size;
   if (o.num_depths) p.num_depths = *o.num_depths;
   if (o.num_views) p.num_views = *o.num_views;
+  if (o.filter_views) p.filter_views = *o.filter_views;
   if (o.refine_views) p.refine_views = *o.refine_views;
   if (o.refine_wide) p.refine_wide = *o.refine_wide;
   if (o.refine_propagation) p.refine_propagation = *o.refine_propagation;
   if (o.refine_fallback_views) p.refine_fallback_views = *o.refine_fallback_views;
   if (o.refine_polish) p.refine_polish = *o.refine_polish;
+  if (o.refine_bilateral) p.refine_bilateral = *o.refine_bilateral;
   if (o.min_num_pixels) p.fusion.min_num_pixels = *o.min_num_pixels;
   p.fusion.num_threads = o.num_threads;
   MVS2_CHECK(p.max_image_size == -1 || p.max_image_size >= 32,
@@ -71,6 +73,8 @@ void Pipeline::CheckOptions() {
   MVS2_CHECK(p.num_depths >= 2, "--num_depths must be at least 2, got " << p.num_depths);
   MVS2_CHECK(p.num_views >= 0, "--num_views must be 0 (the weights' group size minus one) or at least 1, got "
                                    << p.num_views);
+  MVS2_CHECK(p.filter_views >= -1, "--filter_views must be -1 (every neighbour), 0 (the sources) or more, got "
+                                       << p.filter_views);
   MVS2_CHECK(o.num_threads == -1 || o.num_threads >= 1, "--threads must be -1 or positive, got " << o.num_threads);
   MVS2_CHECK(o.adapt_iters >= 0, "--adapt_iters must not be negative, got " << o.adapt_iters);
   MVS2_CHECK(o.min_registered_images >= 3, "min_registered_images must be at least 3, got " << o.min_registered_images);
@@ -336,7 +340,9 @@ std::vector<Pipeline::Stage> Pipeline::BuildStages(const std::string& fingerprin
                     {{"weights", fs::absolute(settings_.weights).string()},
                      {"weights_hash", settings_.weights_hash},
                      {"num_depths", std::to_string(p.num_depths)},
-                     {"num_views", std::to_string(p.num_views)},
+                     {"num_views", std::to_string(p.num_views) +
+                                       (p.filter_views != 0 ? ", filter against " + std::to_string(p.filter_views)
+                                                            : "")},
                      {"refine", std::to_string(p.refine_views) + " views, wide " + std::to_string(p.refine_wide) +
                                     (p.refine_propagation > 0
                                          ? ", propagation " + std::to_string(p.refine_propagation)
@@ -344,7 +350,9 @@ std::vector<Pipeline::Stage> Pipeline::BuildStages(const std::string& fingerprin
                                     (p.refine_fallback_views > 0
                                          ? ", fallback " + std::to_string(p.refine_fallback_views)
                                          : "") +
-                                    (p.refine_polish ? ", polish" : "")},
+                                    (p.refine_polish ? ", polish" : "") +
+                                    (p.refine_bilateral > 0.0 ? ", bilateral " + FormatExact(p.refine_bilateral)
+                                                              : "")},
                      {"device", options_.device},
                      {"adapt_iters", std::to_string(options_.adapt_iters)},
                      {"masks_hash", masks_hash},
