@@ -11,6 +11,7 @@ mvs2_library(mvs2_network
     depth_refinement.cc
     device.cc
     feature_net.cc
+    geometric_filter.cc
     homography.cc
     large_block_allocator.cc
     layers.cc

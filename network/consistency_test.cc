@@ -2,12 +2,14 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <iostream>
 
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
 #include "core/error.h"
+#include "network/geometric_filter.h"
 #include "network/tensor_convert.h"
 #include "network/testing_scene.h"
 
@@ -165,6 +167,56 @@ TEST(ConsistencyTest, PairsSelectTheNeighbours) {
   const ConsistencyResult result = CrossViewConsistency(pair.depth, pair.K, pair.T, options, pairs);
   EXPECT_GT(result.count[0].sum().item<float>(), 0.0f);
   EXPECT_EQ(result.count[1].sum().item<float>(), 0.0f);
+}
+
+TEST(ConsistencyTest, TheTorchFreeFilterOfAPairIsTheNearestMode) {
+  // ConsistentWithNeighbour (network/geometric_filter.h) against the tensors, on the box pair's depths with
+  // up to 2% of noise, so that many pixels lie near each threshold; maps in the dense maps' convention.
+  const BoxPair pair;
+  std::vector<DepthMap> maps;
+  for (int k = 0; k < 2; ++k) {
+    DepthMap d = pair.views[k].depth;
+    uint32_t state = 12345u + k;
+    for (float& z : d.data()) {
+      state = state * 1664525u + 1013904223u;
+      z *= 1.0f + 0.02f * (static_cast<float>(state >> 8) / 16777216.0f - 0.5f) * 2.0f;
+    }
+    maps.push_back(d);
+  }
+  const torch::Tensor depth = torch::stack({MapTensor(maps[0]).unsqueeze(0), MapTensor(maps[1]).unsqueeze(0)});
+  const torch::Tensor K = torch::stack({MapConventionIntrinsics(pair.views[0].view.camera),
+                                        MapConventionIntrinsics(pair.views[1].view.camera)});
+  std::vector<ConsistencyOptions> variants(3);
+  variants[1].depth_tau = 0.005;
+  variants[1].pixel_tau = 0.5;
+  variants[2].pixel_tau = 0.0;
+  variants[2].min_triangulation_angle_deg = 12.0;
+  for (size_t v = 0; v < variants.size(); ++v) {
+    const ConsistencyResult tensors = CrossViewConsistency(depth, K, pair.T, variants[v]);
+    for (int i = 0; i < 2; ++i) {
+      const int j = 1 - i;
+      const Mask loop = ConsistentWithNeighbour(maps[i], pair.views[i].view.camera, pair.views[i].view.pose, maps[j],
+                                                pair.views[j].view.camera, pair.views[j].view.pose, variants[v], 2);
+      const torch::Tensor expected = tensors.consistent[i][j].contiguous();
+      auto e = expected.accessor<float, 2>();
+      int agree = 0, consistent = 0;
+      for (int r = 0; r < 48; ++r) {
+        for (int c = 0; c < 64; ++c) {
+          agree += (e[r][c] > 0.5f) == (loop.at(r, c) != 0);
+          consistent += loop.at(r, c) != 0;
+        }
+      }
+      // Float tensors against double arithmetic: a pixel exactly at a threshold may fall either way.
+      EXPECT_GE(agree, 48 * 64 - 3) << "variant " << v << ", view " << i;
+      EXPECT_GT(consistent, 48 * 64 / 8) << "variant " << v << ", view " << i;
+      EXPECT_LT(consistent, 48 * 64 * 9 / 10) << "variant " << v << ", view " << i;
+    }
+  }
+  ConsistencyOptions bilinear;
+  bilinear.bilinear = true;
+  EXPECT_THROW(ConsistentWithNeighbour(maps[0], pair.views[0].view.camera, pair.views[0].view.pose, maps[1],
+                                       pair.views[1].view.camera, pair.views[1].view.pose, bilinear, 1),
+               Error);
 }
 
 }  // namespace

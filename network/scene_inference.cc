@@ -12,7 +12,7 @@
 #include "core/error.h"
 #include "core/progress.h"
 #include "network/checkpoint.h"
-#include "network/consistency.h"
+#include "network/geometric_filter.h"
 #include "network/device.h"
 #include "network/large_block_allocator.h"
 #include "network/model.h"
@@ -329,8 +329,6 @@ void SceneInference::FilterGeometric(const ViewSet& views, const std::vector<int
                                      const std::function<void(int view, GeometricViewDepth&& result)>& sink) {
   Impl& impl = *impl_;
   const auto start = std::chrono::steady_clock::now();
-  torch::NoGradGuard no_grad;
-  const c10::Device device = impl.device;
   DepthCache cache(raw_depths, static_cast<size_t>(impl.options.num_views) + 1);
   std::unique_ptr<Progress> progress;
   if (impl.options.verbose) {
@@ -352,10 +350,8 @@ void SceneInference::FilterGeometric(const ViewSet& views, const std::vector<int
     const int w = raw.width(), h = raw.height();
     ConsistencyOptions consistency = impl.options.consistency;
     consistency.min_consistent_views = std::min(consistency.min_consistent_views, static_cast<int>(checked.size()));
-    const torch::Tensor d0 = MapTensor(raw);  // (h, w)
-    torch::Tensor count = torch::zeros({h, w});
-    // One source at a time, the pair's maps padded (bottom/right, zero = no depth) to one size: the padding never
-    // passes the check, so the result equals a check at each map's own size, and the memory is that of a pair.
+    // One neighbour at a time (network/geometric_filter.h).
+    std::vector<uint16_t> count(static_cast<size_t>(w) * h, 0);
     for (const int s : checked) {
       const DepthMap& d = cache.Get(s);
       if (d.empty()) continue;
@@ -363,27 +359,23 @@ void SceneInference::FilterGeometric(const ViewSet& views, const std::vector<int
                  "geometric filter: depth map of view '" << views[s].name << "' is " << d.width() << "x"
                                                          << d.height() << ", its camera "
                                                          << views[s].camera.ToString());
-      const int W = std::max(w, d.width()), H = std::max(h, d.height());
-      const torch::Tensor depth =
-          torch::stack({torch::constant_pad_nd(d0, {0, W - w, 0, H - h}, 0.0).unsqueeze(0),
-                        torch::constant_pad_nd(MapTensor(d), {0, W - d.width(), 0, H - d.height()}, 0.0).unsqueeze(0)});
-      const torch::Tensor K = torch::stack({MapConventionIntrinsics(view.camera), MapConventionIntrinsics(views[s].camera)});
-      const torch::Tensor T = torch::stack({PoseTensor(view.pose), PoseTensor(views[s].pose)});
-      const torch::Tensor pairs = torch::tensor({0.0f, 1.0f, 0.0f, 0.0f}).view({2, 2});
-      const ConsistencyResult c = CrossViewConsistency(depth.to(device), K.to(device), T.to(device), consistency, pairs);
-      const torch::Tensor consistent = c.consistent[0][1].slice(0, 0, h).slice(1, 0, w).cpu().contiguous();
-      count += consistent;
-      Mask mask(w, h);
-      const torch::Tensor m = consistent.to(torch::kUInt8).contiguous();
-      std::copy(m.data_ptr<uint8_t>(), m.data_ptr<uint8_t>() + static_cast<size_t>(w) * h, mask.data().begin());
+      Mask mask = ConsistentWithNeighbour(raw, view.camera, view.pose, d, views[s].camera, views[s].pose, consistency,
+                                          impl.options.num_threads);
+      for (size_t p = 0; p < count.size(); ++p) count[p] += mask.data()[p];
       result.sources.push_back(s);
       result.consistent_with.push_back(std::move(mask));
     }
-    const torch::Tensor has_depth = d0 > 0;
-    const torch::Tensor valid = ((count >= consistency.min_consistent_views) & has_depth).to(torch::kFloat);
-    result.depth = TensorToMap(d0 * valid);
-    result.occlusion = TensorToMap(has_depth.to(torch::kFloat) * (1.0 - valid));
-    result.consistent_views = TensorToMap(count);
+    result.depth = DepthMap(w, h, 0.0f);
+    result.occlusion = DepthMap(w, h, 0.0f);
+    result.consistent_views = DepthMap(w, h, 0.0f);
+    for (size_t p = 0; p < count.size(); ++p) {
+      const float z = raw.data()[p];
+      if (!(z > 0.0f)) continue;
+      const bool valid = count[p] >= consistency.min_consistent_views;
+      result.depth.data()[p] = valid ? z : 0.0f;
+      result.occlusion.data()[p] = valid ? 0.0f : 1.0f;
+      result.consistent_views.data()[p] = count[p];
+    }
     sink(ref, std::move(result));
     if (progress) progress->Step(view.name);
   }

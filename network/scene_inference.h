@@ -106,10 +106,11 @@ class SceneInference {
                   const std::function<void(int view, RawViewDepth&& result)>& sink);
 
   // Pass 2: the geometric filter of each reference against the raw depths of FilterSourcesOf(view) (those
-  // `raw_depths` has), one source at a time, keeping at most one neighbourhood of maps in memory. A pixel passes
-  // with at least min(consistency.min_consistent_views, FilterSourcesOf(view).size()) consistent sources: as COLMAP caps its
-  // filter_min_num_consistent, a reference with fewer sources than asked for is judged by all it has; 0 keeps
-  // every pixel with depth (nothing filtered).
+  // `raw_depths` has), one neighbour at a time (ConsistentWithNeighbour, network/geometric_filter.h: torch-free,
+  // on num_threads; consistency.bilinear must be false), keeping at most one neighbourhood of maps in memory. A
+  // pixel passes with at least min(consistency.min_consistent_views, FilterSourcesOf(view).size()) consistent
+  // neighbours: as COLMAP caps its filter_min_num_consistent, a reference with fewer neighbours than asked for is
+  // judged by all it has; 0 keeps every pixel with depth (nothing filtered).
   void FilterGeometric(const ViewSet& views, const std::vector<int>& references, const DepthLoader& raw_depths,
                        const std::function<void(int view, GeometricViewDepth&& result)>& sink);
 
