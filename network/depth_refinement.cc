@@ -114,9 +114,9 @@ inline float Sample(const float* grey, int width, float u, float v, float max_x0
 }
 
 // Over the taps t < n of a window: the sums of the samples v_t of `grey` at (us[t], vs[t]), of their squares and
-// of ref[t] * v_t; with kWeighted, of weights[t] * v_t and weights[t] * v_t^2 instead of the first two. Four taps at a time (tap t in partial sum t % 4, those partial sums added pairwise, then the
-// last n % 4 taps one by one): SSE2 on x86-64, and the same operations in the same order one lane at a time
-// elsewhere. The bilinear samples are independent loads; one tap at a time they left most of the loop's time to
+// of ref[t] * v_t; with kWeighted, of weights[t] * v_t and weights[t] * v_t^2 instead of the first two. Four taps
+// at a time (tap t in partial sum t % 4, those partial sums added pairwise, then the last n % 4 taps one by one):
+// SSE2 on x86-64, and the same operations in the same order one lane at a time elsewhere. The bilinear samples are independent loads; one tap at a time they left most of the loop's time to
 // the address and weight arithmetic around them.
 template <bool kWeighted>
 SampleSums SumSamples(const float* grey, int width, int height, const float* us, const float* vs, const float* ref,
@@ -403,7 +403,8 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
                         : SumSamples<false>(g.grey, g.width, g.height, us.data(), vs.data(), ref_values.data(),
                                             nullptr, w->size);
           const float src_var = sums.sum_sq - sums.sum * sums.sum / w->size;
-          score = src_var > 1e-3f ? sums.cross / std::sqrt(ncc_var * src_var) : 0.0f;
+          // A window whose weighted variance vanishes (weights that underflow at a small sigma) scores nothing.
+          score = src_var > 1e-3f && ncc_var > 1e-3f ? sums.cross / std::sqrt(ncc_var * src_var) : 0.0f;
         }
       }
       // The wide search (strict) needs two sources to agree: one source alone finds a match somewhere along a
