@@ -47,7 +47,7 @@ int main(int argc, char** argv) {
   desc.add_options()
     ("help,h", "print this help")
     ("quality", po::value(&options.quality)->default_value(options.quality),
-     "preset: fast | default | high (sets the nine options below and the fusion's thresholds, docs/PIPELINE.md; explicit values win)")
+     "preset: fast | default | high (sets the eleven options below and the fusion's thresholds, docs/PIPELINE.md; explicit values win)")
     ("max_image_size", po::value<int>(), "longest image side for depth (undistorter downscales); -1 = keep")
     ("num_depths", po::value<int>(), "depth planes of the network")
     ("num_views", po::value<int>(), "source views per reference image; 0 = the weights' group size minus one (the presets' choice)")

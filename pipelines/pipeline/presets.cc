@@ -23,6 +23,21 @@ QualityPreset GetQualityPreset(const std::string& name) {
   // plain min_num_pixels 2 raises recall more but puts only 94% of temple's points in its box, and thresholds of
   // 0.3 / 0.5 / 0.9 gave 95.5% / 96.4% / 97.6% there (docs/BENCHMARKS.md, "Quality").
   preset.fusion.two_view_min_confidence = 0.7f;
+  // The geometric filter against every neighbour of the view selection (up to 10), not only the network's two
+  // sources, as colmap checks against every source image: on blocks_hemi 2.7% of the truth was right in two
+  // views that are not each other's sources, and dropped from both. With the default preset's other settings F
+  // at 1% on the rendered scenes (objects_ring / blocks_hemi / terrain_fwd) 0.982 / 0.894 / 0.955 -> 0.983 /
+  // 0.909 / 0.972 (terrain_fwd's precision 0.990 -> 0.978, recall 0.922 -> 0.966), templeSparseRing 192.5 k ->
+  // 193.8 k points inside its box (97.1% both), dinoSparseRing 275.7 k -> 277.8 k (docs/BENCHMARKS.md,
+  // "Quality").
+  preset.filter_views = -1;
+  // The refinement's bilateral NCC (network/depth_refinement.h) at a grey sigma of 80 levels: at the default
+  // preset's other settings F at 1% 0.982 / 0.894 / 0.955 -> 0.983 / 0.899 / 0.957 and at 0.2% 0.919 / 0.719 /
+  // 0.397 -> 0.926 / 0.734 / 0.405, temple 192.5 k -> 195.3 k inside (97.1% -> 97.2%), dino 275.7 k -> 276.3 k,
+  // for 0.01-0.07 s more per view. Colmap's 51 (0.2 of the range) scored the rendered scenes as well (0.2%:
+  // 0.929 / 0.739 / 0.408) but cost dino 1.5% of its points (271.6 k); 20 lost blocks_hemi 0.009 at 1%. Both
+  // together: 0.985 / 0.917 / 0.972, temple 197.2 k (97.2%), dino 278.1 k.
+  preset.refine_bilateral = 80.0;
   // Propagation sweeps of the refinement (1 / 2 / 4): F at 1% on the rendered scenes of the quality bench
   // (objects_ring / blocks_hemi / terrain_fwd) 0.842 / 0.488 / 0.779 -> 0.897 / 0.531 / 0.854 (fast), 0.939 /
   // 0.578 / 0.902 -> 0.974 / 0.799 / 0.948 (default), 0.956 / 0.718 / 0.914 -> 0.980 / 0.889 / 0.955 (high),

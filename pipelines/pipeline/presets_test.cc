@@ -26,10 +26,14 @@ TEST(QualityPresetTest, EachPresetSpendsAtLeastAsMuchAsTheOneBelowIt) {
   };
   at_least(normal, fast);
   at_least(high, normal);
-  // Every preset refines and propagates; the fusion is the same in all three.
+  // Every preset refines and propagates, with the bilateral score, and filters against every neighbour; the
+  // fusion is the same in all three.
   for (const QualityPreset& p : {fast, normal, high}) {
     EXPECT_GT(p.refine_views, 0) << p.name;
     EXPECT_GT(p.refine_propagation, 0) << p.name;
+    EXPECT_EQ(p.refine_bilateral, normal.refine_bilateral) << p.name;
+    EXPECT_GT(p.refine_bilateral, 0.0) << p.name;
+    EXPECT_EQ(p.filter_views, -1) << p.name;
     EXPECT_EQ(p.fusion.min_num_pixels, normal.fusion.min_num_pixels) << p.name;
     EXPECT_EQ(p.fusion.max_normal_error, normal.fusion.max_normal_error) << p.name;
     EXPECT_EQ(p.fusion.two_view_min_confidence, normal.fusion.two_view_min_confidence) << p.name;
