@@ -45,6 +45,8 @@ void DepthRefinementOptions::Check() const {
              "depth refinement: search_min_window_std must not be negative, got " << search_min_window_std);
   MVS2_CHECK(std::isfinite(min_window_std) && min_window_std >= 0.0,
              "depth refinement: min_window_std must not be negative, got " << min_window_std);
+  MVS2_CHECK(std::isfinite(perturb_below) && perturb_below >= 0.0 && perturb_below <= 1.0,
+             "depth refinement: perturb_below must be in [0, 1] (0 = off), got " << perturb_below);
   MVS2_CHECK(std::isfinite(bilateral_sigma_color) && bilateral_sigma_color >= 0.0,
              "depth refinement: bilateral_sigma_color must not be negative (0 = off), got " << bilateral_sigma_color);
 }
@@ -96,6 +98,23 @@ constexpr float kSamePlaneCos = 0.995f;
 // Planes a pixel tries per sweep, at most: those of the neighbours that scored best at their own pixels. On the
 // rendered scenes and templeSparseRing 4 scored as all 8 (docs/BENCHMARKS.md, "Quality"), in less time.
 constexpr int kMaxPlanesTried = 4;
+// Planes of its own a pixel whose score is under DepthRefinementOptions::perturb_below tries per sweep: its plane
+// with a perturbed normal, and with a perturbed normal and depth (patch match's random refinement).
+constexpr int kPerturbedPlanes = 2;
+constexpr int kMaxCandidates = kMaxPlanesTried + kPerturbedPlanes;
+
+// A deterministic pseudo-random value in [-1, 1) of a pixel, a sweep and a draw (so that the maps do not depend on
+// the threads).
+inline float PixelRandom(int row, int col, int sweep, int draw) {
+  uint32_t h = static_cast<uint32_t>(row) * 73856093u ^ static_cast<uint32_t>(col) * 19349663u ^
+               static_cast<uint32_t>(sweep) * 83492791u ^ static_cast<uint32_t>(draw) * 2654435761u;
+  h ^= h >> 16;
+  h *= 0x7feb352du;
+  h ^= h >> 15;
+  h *= 0x846ca68bu;
+  h ^= h >> 16;
+  return static_cast<float>(h >> 8) / 8388608.0f - 1.0f;
+}
 constexpr uint8_t kNeverScored = 0xff;
 
 struct SampleSums {
@@ -276,7 +295,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     const double a = wide_depths.size() == 1 ? 0.5 : static_cast<double>(k) / (wide_depths.size() - 1);
     wide_depths[k] = static_cast<float>(1.0 / ((1.0 - a) / reference.depth_min + a / reference.depth_max));
   }
-  const int max_k = std::max({K, options.wide_hypotheses, kMaxPlanesTried});
+  const int max_k = std::max({K, options.wide_hypotheses, kMaxCandidates});
   // The bilateral weight's grey factor by the grey difference to the centre, rounded to a level.
   std::array<float, 256> grey_weight{};
   for (int level = 0; level < 256 && bilateral; ++level) {
@@ -284,6 +303,9 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     grey_weight[level] = static_cast<float>(std::exp(-level * level / (2.0 * sigma * sigma)));
   }
   const bool single_source_wide = options.wide_single_min_ncc < 1.0;
+  const float perturb_below = static_cast<float>(options.perturb_below);
+  constexpr float kPerturbAngle = 0.35f;  // radians, halved every two sweeps
+  constexpr float kPerturbDepth = 0.01f;
 
   std::vector<std::array<size_t, 7>> row_stats(height, std::array<size_t, 7>{});
   // Pixels the wide search placed (their window was fronto-parallel), and the normals of the refined map that
@@ -302,7 +324,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
   // but not scored again. The maps are the same as when every candidate is scored, in less time.
   std::vector<uint8_t> plane_stamps, prev_stamps;
   std::vector<std::array<uint8_t, kPropagationOffsets.size()>> scored_stamps;
-  std::vector<size_t> line_propagated(std::max(width, height), 0);
+  std::vector<size_t> line_propagated(std::max(width, height), 0), line_perturbed(std::max(width, height), 0);
   bool propagation_forward = true;
   int current_sweep = 0;
   // The passes of process_row: every pixel with depth (row_index a row); a local search again for those of the
@@ -318,7 +340,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
     std::vector<float> tap_depths(num_taps);
     std::vector<float> ax(num_taps), ay(num_taps), az(num_taps);
     std::vector<float> us(num_taps), vs(num_taps), scales(max_k);
-    std::vector<float> plane_scales(static_cast<size_t>(num_taps) * kMaxPlanesTried);
+    std::vector<float> plane_scales(static_cast<size_t>(num_taps) * kMaxCandidates);
     std::vector<float> scores(static_cast<size_t>(num_sources) * max_k), aggregated(max_k), valid_scores;
     // The reference window's sum of squared deviations from its mean (its texture), and the same weighted as
     // the NCC weighs its taps (ncc_var; var without the bilateral weights).
@@ -524,10 +546,10 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       const bool along_row = pass != kSweepColumn;
       const int line = static_cast<int>(row_index);
       const int length = along_row ? width : height;
-      std::array<float, kMaxPlanesTried> plane_depth{}, plane_rank{};
-      std::array<Eigen::Vector3f, kMaxPlanesTried> plane_normal;
-      std::array<int, kMaxPlanesTried> plane_offset{};
-      std::array<uint8_t, kMaxPlanesTried> plane_stamp{};
+      std::array<float, kMaxCandidates> plane_depth{}, plane_rank{};
+      std::array<Eigen::Vector3f, kMaxCandidates> plane_normal;
+      std::array<int, kMaxCandidates> plane_offset{};
+      std::array<uint8_t, kMaxCandidates> plane_stamp{};
       // Scores planes [0, num_planes) at pixel (row, col) into aggregated[]; the best index, or -1.
       auto score_planes = [&](int col, const Eigen::Vector3f& ray, int num_planes) {
         // Every plane's depth at every tap, on the taps' rays at unit depth.
@@ -612,6 +634,21 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
           ++num_new;
         }
         num_planes = num_new;
+        const int num_neighbour_planes = num_planes;
+        if (perturb_below > 0.0f && best < perturb_below) {
+          // Its own plane with a random normal within the sweep's angle, and that with its depth moved too.
+          const float angle = kPerturbAngle / static_cast<float>(1 << std::min(current_sweep / 2, 8));
+          for (int k = 0; k < kPerturbedPlanes; ++k) {
+            Eigen::Vector3f r(PixelRandom(row, col, current_sweep, 4 * k), PixelRandom(row, col, current_sweep, 4 * k + 1),
+                              PixelRandom(row, col, current_sweep, 4 * k + 2));
+            Eigen::Vector3f nn = (n + std::tan(angle) * r).normalized();
+            if (!(nn.dot(ray) < -0.1f * ray.norm())) continue;  // facing the camera, not edge-on
+            const float dd = k == 0 ? d : d * (1.0f + kPerturbDepth * PixelRandom(row, col, current_sweep, 4 * k + 3));
+            plane_depth[num_planes] = dd;
+            plane_normal[num_planes] = nn;
+            ++num_planes;
+          }
+        }
         if (num_planes == 0) continue;
         load_window(col);
         if (score_planes(col, ray, num_planes) < 0) continue;
@@ -626,7 +663,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
           out.at(row, col) = plane_depth[chosen];
           next_normals.set_normal(row, col, plane_normal[chosen]);
           plane_stamps[pixel] = static_cast<uint8_t>(current_sweep + 1);
-          ++line_propagated[line];
+          ++(chosen < num_neighbour_planes ? line_propagated : line_perturbed)[line];
         }
       }
       return;
@@ -771,6 +808,7 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
       stats->polished += c[6];
     }
     for (const size_t p : line_propagated) stats->propagated += p;
+    for (const size_t p : line_perturbed) stats->perturbed += p;
     stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
   return out;

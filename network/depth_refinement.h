@@ -63,6 +63,11 @@ struct DepthRefinementOptions {
   // by 0.001-0.004, for 0.10-0.16 s more per 640x480 view; but at the high preset dinoSparseRing (weak texture)
   // fused 20% fewer pixels (docs/BENCHMARKS.md, "Quality"). Nothing without the propagation.
   bool polish = false;
+  // In each sweep, a pixel whose best score is below this also tries its own plane with a random normal (its
+  // normal plus a vector whose components are each within +-tan(20 degrees), the range halved every two sweeps),
+  // and with that normal and its depth moved by up to 1%: patch match's random refinement, for surfaces whose
+  // normal the depth map does not give. 0 = off.
+  double perturb_below = 0.0;
   // The searches that look far from the network's depth, the wide one and the propagation, skip windows whose
   // grey standard deviation is below this (8-bit levels): their NCC is mostly noise (a few levels on a dark
   // backdrop), and two sources then agree on a far depth or a neighbour's plane by chance. On templeSparseRing
@@ -102,6 +107,7 @@ struct DepthRefinementStats {
   size_t wide = 0;         // moved to the optimum of the wide search
   size_t propagated = 0;   // took a neighbour's plane in the propagation (counted once per pixel and sweep)
   size_t polished = 0;     // moved again by the polish after the propagation
+  size_t perturbed = 0;    // took a perturbed plane of its own in the propagation (once per pixel and sweep)
   size_t fallback = 0;     // refined again against further sources (a caller's second pass; not RefineDepth's)
   double seconds = 0.0;
 };

@@ -1,5 +1,6 @@
 #include "network/depth_refinement.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <utility>
@@ -286,6 +287,74 @@ TEST(DepthRefinement, ThePolishRefinesThePlanesThePropagationCarried) {
                                                                                   DepthRefinementOptions()).data());
 }
 
+// Mean and count of the scored pixels (not NaN, not -2) of a scores map, and how many score under `below`.
+struct ScoreSummary {
+  double mean = 0.0;
+  size_t scored = 0, under = 0;
+};
+ScoreSummary SummarizeScores(const DepthMap& scores, float below) {
+  ScoreSummary out;
+  for (const float v : scores.data()) {
+    if (std::isnan(v) || v < -1.5f) continue;
+    out.mean += v;
+    ++out.scored;
+    out.under += v < below ? 1 : 0;
+  }
+  if (out.scored > 0) out.mean /= out.scored;
+  return out;
+}
+
+TEST(DepthRefinement, TheRandomRefinementRaisesTheScoresOfPlanesItPerturbs) {
+  // A plane slanted by about 45 degrees, and a start that has its depth only at the centre of every 8 x 8 block
+  // and holds it across the block (as a network's coarse depth may): its normals are fronto-parallel, and
+  // 4 pixels from a centre the depth is off by several per cent, outside the local search's range.
+  test::SyntheticScene scene;
+  const Eigen::Vector3d n = Eigen::Vector3d(0.9, -0.4, 1.0).normalized();
+  scene.planes.push_back({n, n.dot(Eigen::Vector3d(0.0, 0.0, 4.6))});
+  scene.texture_scale = 2.0;
+  const Rendered r = RenderRow(scene, 3, 96, 72);
+  const std::vector<RefinementView> sources(r.views.begin() + 1, r.views.end());
+  DepthMap start = r.truth;
+  for (int row = 0; row < start.height(); ++row) {
+    for (int col = 0; col < start.width(); ++col) {
+      start.at(row, col) = r.truth.at(std::min(start.height() - 1, row / 8 * 8 + 4), std::min(start.width() - 1, col / 8 * 8 + 4));
+    }
+  }
+  DepthRefinementOptions options;
+  options.num_threads = 2;
+  options.propagation_iterations = 4;
+  DepthMap plain_scores, perturbed_scores;
+  DepthRefinementStats plain_stats, stats;
+  const DepthMap plain = RefineDepth(r.views[0], start, sources, options, &plain_stats, nullptr, &plain_scores);
+  options.perturb_below = 0.95;
+  const DepthMap perturbed = RefineDepth(r.views[0], start, sources, options, &stats, nullptr, &perturbed_scores);
+  // 153 of the 5628 scored pixels end under 0.95 without it, 2 with it (its planes are taken only where they
+  // score better). This smooth texture scores nearly as well a little off the plane as on it, so the depths
+  // here are as right with it as without (73% within 1% either way); what it does for the depth on rendered and
+  // real scenes is in docs/BENCHMARKS.md ("Quality").
+  const ScoreSummary a = SummarizeScores(plain_scores, 0.95f), b = SummarizeScores(perturbed_scores, 0.95f);
+  EXPECT_EQ(plain_stats.perturbed, 0u);
+  EXPECT_GT(stats.perturbed, 50u);
+  EXPECT_EQ(a.scored, b.scored);
+  EXPECT_GT(a.under, 100u);
+  EXPECT_LT(b.under, a.under / 10);
+  EXPECT_GT(b.mean, a.mean);
+  EXPECT_NE(perturbed.data(), plain.data());
+  EXPECT_GT(FractionWithin(perturbed, r.truth, 0.01, 5), FractionWithin(plain, r.truth, 0.01, 5) - 0.01);
+  // The same maps on any number of threads: each pixel's draws depend on the pixel and the sweep only.
+  options.num_threads = 3;
+  EXPECT_EQ(RefineDepth(r.views[0], start, sources, options).data(), perturbed.data());
+  // Where every plane already scores 0.95 or more (the slanted plane of the other tests, found by the local
+  // search), nothing is perturbed.
+  const PatchCase patch;
+  const DepthMap close = Scaled(patch.r.truth, 1.003f);
+  DepthRefinementStats close_stats;
+  const DepthMap close_perturbed = RefineDepth(patch.r.views[0], close, patch.sources, options, &close_stats);
+  options.perturb_below = 0.0;
+  EXPECT_EQ(close_perturbed.data(), RefineDepth(patch.r.views[0], close, patch.sources, options).data());
+  EXPECT_EQ(close_stats.perturbed, 0u);
+}
+
 TEST(DepthRefinement, PropagationNeedsOnlyOneSourceThatSeesTheSurface) {
   // The second source looks the other way (no window falls inside its image): the first one alone scores the
   // planes, as it does where one source's view of a surface is cut off by its frame.
@@ -393,6 +462,8 @@ TEST(DepthRefinement, RejectsOptionsOutsideTheirRanges) {
   check([](DepthRefinementOptions* o) { o->propagation_iterations = 17; });
   check([](DepthRefinementOptions* o) { o->search_min_window_std = -1.0; });
   check([](DepthRefinementOptions* o) { o->bilateral_sigma_color = -1.0; });
+  check([](DepthRefinementOptions* o) { o->perturb_below = 1.5; });
+  check([](DepthRefinementOptions* o) { o->perturb_below = -0.1; });
   check([](DepthRefinementOptions* o) { o->bilateral_sigma_color = INFINITY; });
   DepthRefinementOptions ok;
   EXPECT_NO_THROW(ok.Check());

@@ -167,6 +167,8 @@ int RunPatchMatchStereoCommand(int argc, char** argv) {
      "after the propagation, a last local search around every plane it moved a pixel to (0 | 1)")
     ("refine_bilateral", po::value(&options.refine_bilateral)->default_value(options.refine_bilateral),
      "the refinement's bilateral NCC: sigma of its grey weight, 8-bit levels (0 = plain NCC)")
+    ("refine_perturb", po::value(&options.refine_perturb)->default_value(options.refine_perturb),
+     "the propagation's random refinement (perturbed normals and depths) of the planes scoring under this NCC (0 = off)")
     ("mask_path", po::value(&options.mask_path),
      "masks MASK_PATH/NAME.png of the workspace images (zero = no depth), as --StereoFusion.mask_path")
     ("image_list", po::value(&options.image_list),

@@ -99,6 +99,8 @@ void PatchMatchStereoOptions::Check() const {
              "patch_match_stereo: --refine_propagation must be in [0, 16] (0 = off), got " << refine_propagation);
   MVS2_CHECK(refine_fallback_views >= 0 && refine_fallback_views <= 16,
              "patch_match_stereo: --refine_fallback_views must be in [0, 16] (0 = off), got " << refine_fallback_views);
+  MVS2_CHECK(std::isfinite(refine_perturb) && refine_perturb >= 0.0 && refine_perturb <= 1.0,
+             "patch_match_stereo: --refine_perturb must be in [0, 1] (an NCC; 0 = off), got " << refine_perturb);
   MVS2_CHECK(std::isfinite(refine_bilateral) && refine_bilateral >= 0.0 && refine_bilateral <= 255.0,
              "patch_match_stereo: --refine_bilateral must be in [0, 255] grey levels (0 = off), got " << refine_bilateral);
   MVS2_CHECK(num_threads == -1 || num_threads >= 1,
@@ -398,6 +400,7 @@ DepthMap RefineAgainstNeighbours(const ViewSet& views, int v, const DepthMap& de
   refine.propagation_iterations = options.refine_propagation;
   refine.polish = options.refine_polish;
   refine.bilateral_sigma_color = options.refine_bilateral;
+  refine.perturb_below = options.refine_perturb;
   const size_t first = static_cast<size_t>(options.refine_views);
   const bool fallback = options.refine_fallback_views > 0 && neighbors.size() > first;
   DepthMap scores;
@@ -425,6 +428,7 @@ DepthMap RefineAgainstNeighbours(const ViewSet& views, int v, const DepthMap& de
     stats->wide += second.wide;
     stats->propagated += second.propagated;
     stats->polished += second.polished;
+    stats->perturbed += second.perturbed;
     stats->fallback += second.pixels;
     stats->seconds += second.seconds;
   }
@@ -711,6 +715,9 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
     }
     if (options.refine_polish && options.refine_propagation > 0) network_key << " polish";
     if (options.refine_bilateral > 0.0) network_key << " bilateral " << FormatExact(options.refine_bilateral);
+    if (options.refine_perturb > 0.0 && options.refine_propagation > 0) {
+      network_key << " perturb " << FormatExact(options.refine_perturb);
+    }
     if (options.refine_fallback_views > 0) {
       network_key << " fallback " << options.refine_fallback_views << " below " << FormatExact(kRefineFallbackBelow);
     }
@@ -836,6 +843,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
           refinement.propagated += refined.propagated;
           refinement.fallback += refined.fallback;
           refinement.polished += refined.polished;
+          refinement.perturbed += refined.perturbed;
           refinement.seconds += refined.seconds;
         }
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "photometric"), result.depth);
@@ -857,6 +865,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
           *log << ", then " << refinement.propagated << " to a neighbour's plane in " << options.refine_propagation
                << " propagation sweeps";
           if (options.refine_polish) *log << " (" << refinement.polished << " of them moved again by the polish)";
+          if (options.refine_perturb > 0.0) *log << " and " << refinement.perturbed << " to a perturbed plane of their own";
         }
         if (options.refine_fallback_views > 0) {
           *log << "; " << refinement.fallback << " it left unconfirmed refined again against "

@@ -135,6 +135,9 @@ struct PatchMatchStereoOptions {
   // The refinement's bilateral NCC: sigma of its grey weight, 8-bit levels
   // (DepthRefinementOptions::bilateral_sigma_color); 0 = plain NCC.
   double refine_bilateral = 0.0;
+  // The propagation's random refinement of the planes scoring under this (DepthRefinementOptions::
+  // perturb_below); 0 = off.
+  double refine_perturb = 0.0;
   // Masks of the workspace images, MASK_PATH/NAME.png as COLMAP's --StereoFusion.mask_path names them (zero =
   // excluded; resized with nearest neighbour to the map size): masked pixels get no depth and no confidence in
   // the maps computed by this run, so the geometric pass and fusion never see them. A missing mask is an error

@@ -220,6 +220,23 @@ TEST_F(PatchMatchStereoTest, RerunWithOtherOptionsOrInputsRecomputesWhatChanged)
   polish.refine_polish = true;
   EXPECT_EQ(RunPatchMatchStereo(polish).num_stale, 6);
   EXPECT_EQ(RunPatchMatchStereo(polish).num_resumed, 6);
+  // And the bilateral score, the random refinement (where there is a propagation), and the neighbours the
+  // geometric filter checks against (only the geometric maps are recomputed then: the photometric ones stay).
+  PatchMatchStereoOptions bilateral = propagation;
+  bilateral.refine_bilateral = 80.0;
+  EXPECT_EQ(RunPatchMatchStereo(bilateral).num_stale, 6);
+  EXPECT_EQ(RunPatchMatchStereo(bilateral).num_resumed, 6);
+  PatchMatchStereoOptions perturb = bilateral;
+  perturb.refine_perturb = 0.95;
+  EXPECT_EQ(RunPatchMatchStereo(perturb).num_stale, 6);
+  EXPECT_EQ(RunPatchMatchStereo(perturb).num_resumed, 6);
+  PatchMatchStereoOptions wider = perturb;
+  wider.filter_views = -1;
+  const std::string photometric = MapsOf(ws, names[0])[0];
+  const auto photometric_time = fs::last_write_time(photometric);
+  EXPECT_EQ(RunPatchMatchStereo(wider).num_stale, 6);
+  EXPECT_EQ(RunPatchMatchStereo(wider).num_resumed, 6);
+  EXPECT_EQ(fs::last_write_time(photometric), photometric_time);
   EXPECT_EQ(RunPatchMatchStereo(Options(ws)).num_stale, 6);
 
   // One photo changed: its maps, and the geometric maps of the references that use it as a source.

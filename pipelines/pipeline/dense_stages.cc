@@ -54,6 +54,7 @@ PatchMatchStereoOptions Pipeline::DepthSettings() const {
   pms.refine_fallback_views = settings_.preset.refine_fallback_views;
   pms.refine_polish = settings_.preset.refine_polish;
   pms.refine_bilateral = settings_.preset.refine_bilateral;
+  pms.refine_perturb = settings_.preset.refine_perturb;
   pms.weights = settings_.weights;
   pms.device = options_.device;
   pms.num_threads = options_.num_threads;

@@ -47,7 +47,7 @@ int main(int argc, char** argv) {
   desc.add_options()
     ("help,h", "print this help")
     ("quality", po::value(&options.quality)->default_value(options.quality),
-     "preset: fast | default | high (sets the eleven options below and the fusion's thresholds, docs/PIPELINE.md; explicit values win)")
+     "preset: fast | default | high (sets the twelve options below and the fusion's thresholds, docs/PIPELINE.md; explicit values win)")
     ("max_image_size", po::value<int>(), "longest image side for depth (undistorter downscales); -1 = keep")
     ("num_depths", po::value<int>(), "depth planes of the network")
     ("num_views", po::value<int>(), "source views per reference image; 0 = the weights' group size minus one (the presets' choice)")
@@ -58,6 +58,7 @@ int main(int argc, char** argv) {
     ("refine_fallback_views", po::value<int>(), "then the refinement of the pixels its first neighbours leave unconfirmed against this many more; 0 = off")
     ("refine_polish", po::value<bool>(), "after the propagation, a last local search around every plane it moved a pixel to: 0 | 1")
     ("refine_bilateral", po::value<double>(), "the refinement's bilateral NCC: sigma of its grey weight, 8-bit levels; 0 = plain NCC")
+    ("refine_perturb", po::value<double>(), "the propagation's random refinement (perturbed normals) of the planes scoring under this NCC; 0 = off")
     ("min_num_pixels", po::value<int>(), "fusion: views that must agree on a point")
     ("weights", po::value(&options.weights), "network checkpoint (default: models/mvs2_default.pt, $MVS2_WEIGHTS)")
     ("device", po::value(&options.device)->default_value(options.device), "cpu | cuda")
@@ -139,6 +140,7 @@ int main(int argc, char** argv) {
   SetIfGiven(vm, "refine_fallback_views", &options.refine_fallback_views);
   SetIfGiven(vm, "refine_polish", &options.refine_polish);
   SetIfGiven(vm, "refine_bilateral", &options.refine_bilateral);
+  SetIfGiven(vm, "refine_perturb", &options.refine_perturb);
   SetIfGiven(vm, "min_num_pixels", &options.min_num_pixels);
   SetIfGiven(vm, "min_free_space_gb", &options.min_free_space_gb);
   if (vm.count("max_memory")) {

@@ -41,6 +41,7 @@ struct PipelineOptions {
   std::optional<bool> refine_polish;
   std::optional<int> filter_views;
   std::optional<double> refine_bilateral;
+  std::optional<double> refine_perturb;
   std::optional<int> min_num_pixels;  // fusion: views that must agree on a point
 
   // Network checkpoint; empty = network::DefaultWeightsPath().

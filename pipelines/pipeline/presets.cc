@@ -94,6 +94,13 @@ QualityPreset GetQualityPreset(const std::string& name) {
     preset.refine_wide = 96;
     preset.refine_propagation = 6;
     preset.refine_fallback_views = 4;
+    // The propagation's random refinement of the planes scoring under NCC 0.95 (--refine_perturb; none before
+    // 2026-12-24): F at 1% on the rendered scenes 0.986 / 0.921 / 0.977 -> 0.988 / 0.937 / 0.978 and at 0.2%
+    // 0.930 / 0.780 / 0.425 -> 0.932 / 0.818 / 0.426, temple 193.0 k -> 195.0 k points inside its box, dino 280.2 k
+    // -> 282.3 k. At the default preset it gave 0.986 / 0.928 / 0.973 at 1% (0.985 / 0.917 / 0.972 without),
+    // temple 198.5 k, dino 279.3 k, but for 0.09-0.18 s more per view on the rendered scenes, where default is
+    // over its second per view already (docs/BENCHMARKS.md, "Quality").
+    preset.refine_perturb = 0.95;
     // Not the polish (--refine_polish): on the rendered scenes 0.982 / 0.900 / 0.956 -> 0.984 / 0.904 / 0.958 at
     // 1%, and templeSparseRing 189.8 k -> 195.5 k points inside its box, but dinoSparseRing 279.4 k -> 243.1 k,
     // with 20% fewer pixels fused: on its weak texture the per-pixel moves are noise (docs/BENCHMARKS.md,

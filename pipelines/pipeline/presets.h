@@ -22,6 +22,7 @@ struct QualityPreset {
   int refine_fallback_views = 0;  // then the unconfirmed pixels against this many further neighbours; 0 = off
   bool refine_polish = false;     // a last local search around the planes the propagation moved pixels to
   double refine_bilateral = 0.0;  // the refinement's bilateral NCC: sigma of its grey weight (levels); 0 = off
+  double refine_perturb = 0.0;    // the propagation's random refinement of planes scoring under this; 0 = off
   fusion::FusionOptions fusion;
   fusion::PointFilterOptions filters;
 };

@@ -20,6 +20,7 @@ TEST(QualityPresetTest, EachPresetSpendsAtLeastAsMuchAsTheOneBelowIt) {
     EXPECT_GE(more.refine_wide, less.refine_wide) << more.name << " against " << less.name;
     EXPECT_GE(more.refine_propagation, less.refine_propagation) << more.name << " against " << less.name;
     EXPECT_GE(more.refine_fallback_views, less.refine_fallback_views) << more.name << " against " << less.name;
+    EXPECT_GE(more.refine_perturb, less.refine_perturb) << more.name << " against " << less.name;
     EXPECT_GT(more.refine_wide + more.refine_propagation + more.num_depths,
               less.refine_wide + less.refine_propagation + less.num_depths)
         << more.name << " against " << less.name;

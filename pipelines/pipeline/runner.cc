@@ -66,6 +66,7 @@ void Pipeline::CheckOptions() {
   if (o.refine_fallback_views) p.refine_fallback_views = *o.refine_fallback_views;
   if (o.refine_polish) p.refine_polish = *o.refine_polish;
   if (o.refine_bilateral) p.refine_bilateral = *o.refine_bilateral;
+  if (o.refine_perturb) p.refine_perturb = *o.refine_perturb;
   if (o.min_num_pixels) p.fusion.min_num_pixels = *o.min_num_pixels;
   p.fusion.num_threads = o.num_threads;
   MVS2_CHECK(p.max_image_size == -1 || p.max_image_size >= 32,
@@ -352,7 +353,8 @@ std::vector<Pipeline::Stage> Pipeline::BuildStages(const std::string& fingerprin
                                          : "") +
                                     (p.refine_polish ? ", polish" : "") +
                                     (p.refine_bilateral > 0.0 ? ", bilateral " + FormatExact(p.refine_bilateral)
-                                                              : "")},
+                                                              : "") +
+                                    (p.refine_perturb > 0.0 ? ", perturb " + FormatExact(p.refine_perturb) : "")},
                      {"device", options_.device},
                      {"adapt_iters", std::to_string(options_.adapt_iters)},
                      {"masks_hash", masks_hash},
