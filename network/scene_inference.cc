@@ -96,6 +96,9 @@ class FeatureCache {
   std::unordered_map<int, std::list<Entry>::iterator> index_;
 };
 
+// The most raw depth maps the second pass keeps at once (a 1600x1200 map is 7.7 MB).
+constexpr size_t kMaxCachedDepthMaps = 32;
+
 // Small LRU of raw depth maps for the second pass.
 class DepthCache {
  public:
@@ -340,7 +343,9 @@ void SceneInference::FilterGeometric(const ViewSet& views, const std::vector<int
   for (const int ref : references) {
     const View& view = views[ref];
     const std::vector<int> checked = FilterSourcesOf(view);
-    cache.Reserve(checked.size() + 1);
+    // The reference and its checked neighbours at once, up to kMaxCachedDepthMaps (a patch-match.cfg may list
+    // every image of a large scene; beyond that the maps are read again for each reference).
+    cache.Reserve(std::min(checked.size() + 1, kMaxCachedDepthMaps));
     const DepthMap raw = cache.Get(ref);
     MVS2_CHECK(!raw.empty(), "geometric filter: view '" << view.name << "' has no raw depth map");
     MVS2_CHECK(raw.width() == view.camera.width() && raw.height() == view.camera.height(),

@@ -107,7 +107,8 @@ class SceneInference {
 
   // Pass 2: the geometric filter of each reference against the raw depths of FilterSourcesOf(view) (those
   // `raw_depths` has), one neighbour at a time (ConsistentWithNeighbour, network/geometric_filter.h: torch-free,
-  // on num_threads; consistency.bilinear must be false), keeping at most one neighbourhood of maps in memory. A
+  // on num_threads; consistency.bilinear must be false), keeping at most one neighbourhood of maps (and at most
+  // 32 maps) in memory. A
   // pixel passes with at least min(consistency.min_consistent_views, FilterSourcesOf(view).size()) consistent
   // neighbours: as COLMAP caps its filter_min_num_consistent, a reference with fewer neighbours than asked for is
   // judged by all it has; 0 keeps every pixel with depth (nothing filtered).
