@@ -38,8 +38,9 @@ QualityPreset GetQualityPreset(const std::string& name) {
   // 0.929 / 0.739 / 0.408) but cost dino 1.5% of its points (271.6 k); 20 lost blocks_hemi 0.009 at 1%. Both
   // together: 0.985 / 0.917 / 0.972, temple 197.2 k (97.2%), dino 278.1 k.
   preset.refine_bilateral = 80.0;
-  // Propagation sweeps of the refinement (1 / 2 / 4): F at 1% on the rendered scenes of the quality bench
-  // (objects_ring / blocks_hemi / terrain_fwd) 0.842 / 0.488 / 0.779 -> 0.897 / 0.531 / 0.854 (fast), 0.939 /
+  // Propagation sweeps of the refinement (1 / 2 / 4 when they came in; fast 2, default 4, high 6 since): F at 1%
+  // on the rendered scenes of the quality bench (objects_ring / blocks_hemi / terrain_fwd) 0.842 / 0.488 / 0.779
+  // -> 0.897 / 0.531 / 0.854 (fast), 0.939 /
   // 0.578 / 0.902 -> 0.974 / 0.799 / 0.948 (default), 0.956 / 0.718 / 0.914 -> 0.980 / 0.889 / 0.955 (high),
   // temple 122 / 131 / 132 k -> 148 / 183 / 189 k points inside its box at 97.4-97.6%. One sweep at default
   // gave blocks_hemi 0.740; a second one at fast brings it within 0.1 s per view of default; high's four were
@@ -58,12 +59,15 @@ QualityPreset GetQualityPreset(const std::string& name) {
     // inside its box (97.6% -> 97.2%), for 0.06 s more per view there; 32 depths gave 0.975 / 0.737 / 0.937 for
     // 0.04 s more again, within 0.06 s per view of default (docs/BENCHMARKS.md, "Quality").
     preset.refine_wide = 16;
-    preset.refine_propagation = 1;
-    // The fallback of two further views, as default's (none before 2026-12-24): F at 1% on the rendered scenes
-    // 0.953 / 0.624 / 0.926 -> 0.971 / 0.702 / 0.945, for 0.05-0.13 s more per view there (0.81-0.85 s against
-    // default's 0.94-1.14); with 2 sweeps as well 0.980 / 0.820 / 0.953, but in 0.86-0.95 s, as slow as default on
-    // two of the three (docs/BENCHMARKS.md, "Quality").
-    preset.refine_fallback_views = 2;
+    // Two propagation sweeps and no fallback to further views (were 1 sweep and a fallback of 2, the fallback
+    // since earlier on 2026-12-24): with the bilateral score and the filter against every neighbour, F at 1% on
+    // the rendered scenes 0.975 / 0.741 / 0.964 -> 0.979 / 0.740 / 0.964 and at 0.2% 0.863 / 0.502 / 0.397 ->
+    // 0.900 / 0.524 / 0.400, templeSparseRing 162.9 k -> 182.8 k points inside its box (97.1% -> 97.2%),
+    // dinoSparseRing 242.2 k -> 265.8 k, in about the same time (0.81-0.91 s per view on the rendered scenes
+    // against 0.78-0.99; temple 0.64 against 0.66). Two sweeps without the wide search: blocks_hemi 0.648
+    // (docs/BENCHMARKS.md, "Quality").
+    preset.refine_propagation = 2;
+    preset.refine_fallback_views = 0;
     preset.fusion.min_num_pixels = 3;
   } else if (name == "default") {
     preset.max_image_size = 1600;
