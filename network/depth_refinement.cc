@@ -51,6 +51,21 @@ void DepthRefinementOptions::Check() const {
              "depth refinement: bilateral_sigma_color must not be negative (0 = off), got " << bilateral_sigma_color);
 }
 
+DepthRefinementStats& DepthRefinementStats::operator+=(const DepthRefinementStats& other) {
+  pixels += other.pixels;
+  refined += other.refined;
+  flat += other.flat;
+  low_score += other.low_score;
+  range_edge += other.range_edge;
+  wide += other.wide;
+  propagated += other.propagated;
+  polished += other.polished;
+  perturbed += other.perturbed;
+  fallback += other.fallback;
+  seconds += other.seconds;
+  return *this;
+}
+
 std::vector<float> GreyFromRgb(const unsigned char* rgb, int width, int height) {
   std::vector<float> grey(static_cast<size_t>(width) * height);
   for (size_t i = 0; i < grey.size(); ++i) {
@@ -135,8 +150,9 @@ inline float Sample(const float* grey, int width, float u, float v, float max_x0
 // Over the taps t < n of a window: the sums of the samples v_t of `grey` at (us[t], vs[t]), of their squares and
 // of ref[t] * v_t; with kWeighted, of weights[t] * v_t and weights[t] * v_t^2 instead of the first two. Four taps
 // at a time (tap t in partial sum t % 4, those partial sums added pairwise, then the last n % 4 taps one by one):
-// SSE2 on x86-64, and the same operations in the same order one lane at a time elsewhere. The bilinear samples are independent loads; one tap at a time they left most of the loop's time to
-// the address and weight arithmetic around them.
+// SSE2 on x86-64, and the same operations in the same order one lane at a time elsewhere. The bilinear samples
+// are independent loads; one tap at a time they left most of the loop's time to the address and weight
+// arithmetic around them.
 template <bool kWeighted>
 SampleSums SumSamples(const float* grey, int width, int height, const float* us, const float* vs, const float* ref,
                       const float* weights, int n) {
@@ -560,6 +576,9 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         }
         return sweep_planes(num_planes);
       };
+      // The random refinement's spread of this sweep: the tangent of its angle, halved every two sweeps.
+      const float perturb_spread =
+          std::tan(kPerturbAngle / static_cast<float>(1 << std::min(current_sweep / 2, 8)));
       for (int i = 0; i < length; ++i) {
         const int pos = propagation_forward ? i : length - 1 - i;
         row = along_row ? line : pos;
@@ -636,12 +655,11 @@ DepthMap RefineDepth(const RefinementView& reference, const DepthMap& depth, con
         num_planes = num_new;
         const int num_neighbour_planes = num_planes;
         if (perturb_below > 0.0f && best < perturb_below) {
-          // Its own plane with a random normal within the sweep's angle, and that with its depth moved too.
-          const float angle = kPerturbAngle / static_cast<float>(1 << std::min(current_sweep / 2, 8));
+          // Its own plane with a random normal within the sweep's spread, and that with its depth moved too.
           for (int k = 0; k < kPerturbedPlanes; ++k) {
             Eigen::Vector3f r(PixelRandom(row, col, current_sweep, 4 * k), PixelRandom(row, col, current_sweep, 4 * k + 1),
                               PixelRandom(row, col, current_sweep, 4 * k + 2));
-            Eigen::Vector3f nn = (n + std::tan(angle) * r).normalized();
+            Eigen::Vector3f nn = (n + perturb_spread * r).normalized();
             if (!(nn.dot(ray) < -0.1f * ray.norm())) continue;  // facing the camera, not edge-on
             const float dd = k == 0 ? d : d * (1.0f + kPerturbDepth * PixelRandom(row, col, current_sweep, 4 * k + 3));
             plane_depth[num_planes] = dd;

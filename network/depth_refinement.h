@@ -110,6 +110,9 @@ struct DepthRefinementStats {
   size_t perturbed = 0;    // took a perturbed plane of its own in the propagation (once per pixel and sweep)
   size_t fallback = 0;     // refined again against further sources (a caller's second pass; not RefineDepth's)
   double seconds = 0.0;
+
+  // Every count and the time of `other` added (the stats of several views).
+  DepthRefinementStats& operator+=(const DepthRefinementStats& other);
 };
 
 // Grey levels of an interleaved RGB image (ITU-R 601 weights), row-major.

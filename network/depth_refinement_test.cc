@@ -445,6 +445,25 @@ TEST(DepthRefinement, PixelsWithoutDepthStayWithout) {
   for (int col = 0; col < start.width(); ++col) EXPECT_EQ(refined.at(30, col), 0.0f);
 }
 
+TEST(DepthRefinement, StatsOfSeveralViewsAddUpFieldByField) {
+  DepthRefinementStats a, b;
+  a.pixels = 1, a.refined = 2, a.flat = 3, a.low_score = 4, a.range_edge = 5, a.wide = 6, a.propagated = 7;
+  a.polished = 8, a.perturbed = 9, a.fallback = 10, a.seconds = 0.5;
+  b = a;
+  b += a;
+  EXPECT_EQ(b.pixels, 2u);
+  EXPECT_EQ(b.refined, 4u);
+  EXPECT_EQ(b.flat, 6u);
+  EXPECT_EQ(b.low_score, 8u);
+  EXPECT_EQ(b.range_edge, 10u);
+  EXPECT_EQ(b.wide, 12u);
+  EXPECT_EQ(b.propagated, 14u);
+  EXPECT_EQ(b.polished, 16u);
+  EXPECT_EQ(b.perturbed, 18u);
+  EXPECT_EQ(b.fallback, 20u);
+  EXPECT_EQ(b.seconds, 1.0);
+}
+
 TEST(DepthRefinement, RejectsOptionsOutsideTheirRanges) {
   const auto check = [](void (*change)(DepthRefinementOptions*)) {
     DepthRefinementOptions options;

@@ -837,14 +837,7 @@ PatchMatchStereoSummary RunPatchMatchStereo(const PatchMatchStereoOptions& optio
         if (options.refine_views > 0) {
           network::DepthRefinementStats refined;
           result.depth = RefineAgainstNeighbours(views, v, result.depth, options, &grey_cache, &refined);
-          refinement.pixels += refined.pixels;
-          refinement.refined += refined.refined;
-          refinement.wide += refined.wide;
-          refinement.propagated += refined.propagated;
-          refinement.fallback += refined.fallback;
-          refinement.polished += refined.polished;
-          refinement.perturbed += refined.perturbed;
-          refinement.seconds += refined.seconds;
+          refinement += refined;
         }
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kDepth, "photometric"), result.depth);
         WriteMap(colmap::MapPath(ws, name, colmap::MapKind::kNormal, "photometric"),
